@@ -1,0 +1,1 @@
+"""Headless bot headsets that speak FairWalk's WebSocket protocol."""

@@ -1,0 +1,155 @@
+"""Distance a user can walk along a constant-curvature path before a reset is due.
+
+The kernel works in each pose's own frame (the user at the origin facing +x), where the
+path of signed curvature ``k`` is the circle ``k (x^2 + y^2) = 2 y`` (the x axis when
+``k = 0``) and the point reached after arc length ``s`` is ``(sin(ks), 1 - cos(ks)) / k``.
+A reset becomes due at the first arc length where one of these happens:
+
+- the path crosses an edge's inner offset segment moving toward the edge;
+- the path enters a reflex corner's circle;
+- the path, inside an edge's band, turns back toward the edge (the point of the circle
+  farthest from the edge lies inside the band; only possible from a pose that starts
+  within ``buffer`` of a wall);
+- or it is due at the start already.
+
+Together these are the moments OpenRDW's trigger rule switches on, so the result is exact
+up to floating point, with no sampling. A circle crosses a line or enters a circle at two
+points of which exactly one is an entry: for the offset line it is always the root
+``(-B - sqrt(D)) / 2A`` of the quadratic in the segment parameter, and for a corner circle
+the point on the clockwise side of the centre-to-corner line (taken in travel order), so no
+per-root direction test is needed.
+
+Everything broadcasts: poses of shape ``P`` and curvatures of shape ``Q`` give lengths of
+shape ``broadcast(P, Q)``. With a :class:`~rdw_core.boundary.ClearanceStack` of ``G``
+spaces, the poses' leading axis indexes the space.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from rdw_core.boundary import Clearance, ClearanceStack
+from rdw_core.params import FloatArray
+
+_TINY_CURVATURE = 1e-12
+_TWO_PI = 2.0 * np.pi
+
+
+def contact_distance(
+    clearance: Clearance | ClearanceStack,
+    x: Any,
+    y: Any,
+    heading: Any,
+    curvature: Any,
+) -> FloatArray:
+    """Physical arc length from each pose to the first point where a reset is due.
+
+    ``x``, ``y``, ``heading`` and ``curvature`` broadcast together (give poses a trailing
+    axis of size 1 and curvatures a leading one to get every combination). A path that
+    never triggers (a full circle that stays clear) gives ``inf``. A pose outside the
+    walkable region, or already due, gives ``0``.
+    """
+    x = np.asarray(x, dtype=np.float64)
+    y = np.asarray(y, dtype=np.float64)
+    heading = np.asarray(heading, dtype=np.float64)
+    k = np.asarray(curvature, dtype=np.float64)
+    ndim = max(x.ndim, y.ndim, heading.ndim, k.ndim)
+    geo = clearance.kernel_arrays(ndim)
+    k = k[..., None]
+    b = clearance.buffer
+    c = np.cos(heading)[..., None]
+    s_ = np.sin(heading)[..., None]
+    x_ = x[..., None]
+    y_ = y[..., None]
+
+    def to_local(px: FloatArray, py: FloatArray) -> tuple[FloatArray, FloatArray]:
+        rx = px - x_
+        ry = py - y_
+        return rx * c + ry * s_, ry * c - rx * s_
+
+    def rotate(vx: FloatArray, vy: FloatArray) -> tuple[FloatArray, FloatArray]:
+        return vx * c + vy * s_, vy * c - vx * s_
+
+    def arc_length(qx: FloatArray, qy: FloatArray, ok: Any) -> FloatArray:
+        """Arc length from the origin to ``q`` on the path, ``inf`` where not ``ok``.
+
+        Only the valid hits are evaluated: arctan2 over every (pose, curve, edge) triple
+        would dominate the kernel's run time.
+        """
+        shape = np.broadcast_shapes(qx.shape, qy.shape, ok.shape, k.shape)
+        ok = np.broadcast_to(ok, shape)
+        out = np.full(shape, np.inf)
+        kk = np.broadcast_to(k, shape)[ok]
+        hx = np.broadcast_to(qx, shape)[ok]
+        hy = np.broadcast_to(qy, shape)[ok]
+        ak = np.abs(kk)
+        bent = ak > _TINY_CURVATURE
+        phi = np.mod(np.arctan2(ak * hx, 1.0 - kk * hy), _TWO_PI)
+        out[ok] = np.where(bent, phi / np.where(bent, ak, 1.0), np.where(hx >= 0.0, hx, np.inf))
+        return out
+
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        ex, ey = to_local(geo.edge_ax, geo.edge_ay)
+        dx, dy = rotate(geo.edge_dx, geo.edge_dy)
+        nx, ny = rotate(geo.edge_nx, geo.edge_ny)
+        len2 = geo.edge_len2
+        ox = ex + b * nx
+        oy = ey + b * ny
+
+        # Entry through an inner offset segment: one root of qa u^2 + qb u + qc = 0.
+        # Factors that do not depend on the curvature are formed before meeting it.
+        qa = k * len2
+        qb = k * (2.0 * (ox * dx + oy * dy)) - 2.0 * dy
+        qc = k * (ox * ox + oy * oy) - 2.0 * oy
+        disc = qb * qb - (4.0 * k) * len2 * qc
+        root = np.sqrt(disc)  # nan where the circle misses the line
+        pos = qb >= 0.0
+        half = -0.5 * (qb + np.where(pos, root, -root))
+        u = np.where(pos, half / qa, qc / half)
+        qx = ox + u * dx
+        qy = oy + u * dy
+        out = arc_length(qx, qy, (u >= 0.0) & (u <= 1.0)).min(axis=-1)
+
+        # The start: within an edge's band heading toward it (local heading is +x).
+        start_band = -(ex * nx + ey * ny)
+        start_foot = -(ex * dx + ey * dy) / len2
+        due = (
+            (start_band >= -1e-12)
+            & (start_band <= b)
+            & (start_foot >= 0.0)
+            & (start_foot <= 1.0)
+            & (nx < 0.0)
+        ).any(axis=-1)
+        foot = np.clip(start_foot, 0.0, 1.0)
+        cx_ = ex + foot * dx
+        cy_ = ey + foot * dy
+        near = cx_ * cx_ + cy_ * cy_ < b * b
+        if near.any():
+            # Turning back toward an edge while inside its band.
+            abs_k = np.abs(k)
+            curved = abs_k > _TINY_CURVATURE
+            inv = np.where(curved, 1.0 / np.where(curved, abs_k, 1.0), 0.0)
+            px_ = inv * nx
+            py_ = np.where(k >= 0.0, inv, -inv) + inv * ny
+            band = (px_ - ex) * nx + (py_ - ey) * ny
+            foot_e = ((px_ - ex) * dx + (py_ - ey) * dy) / len2
+            ok = curved & (band >= 0.0) & (band <= b) & (foot_e >= 0.0) & (foot_e <= 1.0)
+            out = np.minimum(out, arc_length(px_, py_, ok).min(axis=-1))
+
+        # Entry into a reflex corner's circle: radical line of the two circles.
+        if geo.has_reflex:
+            vx, vy = to_local(geo.reflex_x, geo.reflex_y)
+            wx = k * vx
+            wy = k * vy - 1.0
+            wn = np.hypot(wx, wy)
+            h = (vx * wx + vy * wy - 0.5 * k * (vx * vx + vy * vy - b * b)) / wn
+            m = np.sqrt(b * b - h * h)  # nan where the circles do not meet
+            qx = vx - (h * wx - m * wy) / wn
+            qy = vy - (h * wy + m * wx) / wn
+            out = np.minimum(out, arc_length(qx, qy, m >= 0.0).min(axis=-1))
+            due = due | ((vx * vx + vy * vy <= b * b) & (vx > 0.0)).any(axis=-1)
+
+    inside = clearance.inside(x, y)
+    return np.asarray(np.where(due | ~inside, 0.0, out))

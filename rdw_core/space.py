@@ -1,0 +1,192 @@
+"""A player's physical room: a boundary polygon with obstacles, validated once."""
+
+from __future__ import annotations
+
+import hashlib
+import math
+from collections.abc import Iterable, Mapping, Sequence
+from typing import Any
+
+import numpy as np
+import shapely
+from shapely.geometry import LinearRing, MultiPolygon, Polygon
+from shapely.geometry.polygon import orient
+
+from rdw_core.boundary import Clearance
+from rdw_core.errors import InvalidSpaceError
+from rdw_core.params import FloatArray
+
+MAX_EXTENT_M = 100.0
+MAX_VERTICES = 10_000
+DEFAULT_BUFFER = 0.4
+
+PointsLike = Sequence[Sequence[float]] | FloatArray
+
+
+class PhysicalSpace:
+    """A validated room layout in metres.
+
+    ``boundary`` is an ``(V, 2)`` ring (either winding, closed or not); ``obstacles`` a
+    sequence of such rings inside it. Overlapping obstacles are merged. Every problem raises
+    :class:`InvalidSpaceError` naming it. ``buffer`` is the reset distance the space must
+    leave room for (the default of :class:`~rdw_core.params.ControllerParams`).
+    """
+
+    __slots__ = ("_clearances", "_key", "boundary", "name", "obstacles", "walkable")
+
+    boundary: FloatArray
+    obstacles: tuple[FloatArray, ...]
+    name: str
+    walkable: Polygon | MultiPolygon
+
+    def __init__(
+        self,
+        boundary: PointsLike,
+        obstacles: Iterable[PointsLike] = (),
+        *,
+        name: str = "",
+        buffer: float = DEFAULT_BUFFER,
+    ) -> None:
+        ring = _ring(boundary, "boundary")
+        outer = orient(Polygon(ring), sign=1.0)
+        obstacle_polys = []
+        for i, raw in enumerate(obstacles):
+            poly = Polygon(_ring(raw, f"obstacle {i}"))
+            if not outer.covers(poly):
+                raise InvalidSpaceError(f"obstacle {i} is not inside the boundary")
+            obstacle_polys.append(poly)
+        n_vertices = len(ring) + sum(len(p.exterior.coords) - 1 for p in obstacle_polys)
+        if n_vertices > MAX_VERTICES:
+            raise InvalidSpaceError(
+                f"the layout has {n_vertices} vertices; at most {MAX_VERTICES} are allowed"
+            )
+        minx, miny, maxx, maxy = outer.bounds
+        extent = max(maxx - minx, maxy - miny)
+        if extent > MAX_EXTENT_M:
+            raise InvalidSpaceError(
+                f"the space is {extent:.1f} m across; at most {MAX_EXTENT_M:.0f} m is allowed"
+            )
+        merged = shapely.unary_union(obstacle_polys) if obstacle_polys else Polygon()
+        walkable = outer.difference(merged) if obstacle_polys else outer
+        walkable = _oriented(walkable)
+        if walkable.is_empty or walkable.area <= 1e-9:
+            raise InvalidSpaceError("the obstacles cover the whole space")
+        self.boundary = np.asarray(outer.exterior.coords[:-1], dtype=np.float64)
+        self.obstacles = tuple(
+            np.asarray(orient(p, sign=1.0).exterior.coords[:-1], dtype=np.float64)
+            for p in _polygons(merged)
+        )
+        self.name = name
+        self.walkable = walkable
+        self._clearances: dict[float, Clearance] = {}
+        self._key = _content_key(walkable)
+        self.clearance(buffer)
+
+    # -- derived geometry -------------------------------------------------------------
+
+    def clearance(self, buffer: float) -> Clearance:
+        """The reset geometry for ``buffer`` metres, built once per buffer value."""
+        found = self._clearances.get(buffer)
+        if found is None:
+            if not (math.isfinite(buffer) and buffer >= 0):
+                raise InvalidSpaceError(f"buffer={buffer!r} must be a finite distance >= 0")
+            if self.walkable.buffer(-buffer).is_empty:
+                raise InvalidSpaceError(
+                    f"nothing walkable is left once the {buffer} m buffer is applied"
+                )
+            found = Clearance(self.walkable, buffer)
+            self._clearances[buffer] = found
+        return found
+
+    @property
+    def area(self) -> float:
+        """Walkable area in square metres (obstacles removed)."""
+        return float(self.walkable.area)
+
+    @property
+    def content_key(self) -> str:
+        """A hash of the geometry: equal layouts share it, whatever their name."""
+        return self._key
+
+    # -- (de)serialisation to plain data ------------------------------------------------
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "name": self.name,
+            "boundary": self.boundary.tolist(),
+            "obstacles": [o.tolist() for o in self.obstacles],
+        }
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any], *, buffer: float = DEFAULT_BUFFER) -> PhysicalSpace:
+        if not isinstance(data, Mapping):
+            raise InvalidSpaceError("a space must be an object with a 'boundary'")
+        if "boundary" not in data:
+            raise InvalidSpaceError("the space has no 'boundary'")
+        obstacles = data.get("obstacles", ())
+        if not isinstance(obstacles, list | tuple):
+            raise InvalidSpaceError("'obstacles' must be a list of rings")
+        name = data.get("name", "")
+        if not isinstance(name, str):
+            raise InvalidSpaceError("'name' must be a string")
+        return cls(data["boundary"], obstacles, name=name, buffer=buffer)
+
+    @classmethod
+    def rectangle(cls, width: float, depth: float, *, name: str = "") -> PhysicalSpace:
+        """An empty ``width`` x ``depth`` room with its corner at the origin."""
+        return cls([(0, 0), (width, 0), (width, depth), (0, depth)], name=name)
+
+    def __repr__(self) -> str:
+        return (
+            f"PhysicalSpace(name={self.name!r}, vertices={len(self.boundary)}, "
+            f"obstacles={len(self.obstacles)}, area={self.area:.2f})"
+        )
+
+
+def _ring(raw: PointsLike, what: str) -> FloatArray:
+    try:
+        pts = np.asarray(raw, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise InvalidSpaceError(f"{what} must be a list of [x, y] points") from None
+    if pts.ndim != 2 or pts.shape[1] != 2:
+        raise InvalidSpaceError(f"{what} must be a list of [x, y] points")
+    if not np.isfinite(pts).all():
+        raise InvalidSpaceError(f"{what} has a non-finite coordinate")
+    if len(pts) > MAX_VERTICES:
+        raise InvalidSpaceError(f"{what} has {len(pts)} vertices; at most {MAX_VERTICES}")
+    if len(pts) >= 2 and np.array_equal(pts[0], pts[-1]):
+        pts = pts[:-1]
+    # Repeated consecutive points are harmless typing slips, not shape errors.
+    keep = np.any(pts != np.roll(pts, 1, axis=0), axis=1) if len(pts) > 1 else np.ones(1, bool)
+    pts = pts[keep]
+    if len(pts) < 3:
+        raise InvalidSpaceError(f"{what} has {len(pts)} distinct vertices; at least 3 are needed")
+    if np.abs(pts).max() > 1e6:
+        raise InvalidSpaceError(f"{what} has a coordinate beyond 1e6 m")
+    if shapely.MultiPoint(pts).convex_hull.area <= 1e-9:
+        raise InvalidSpaceError(f"{what} has zero area")
+    if not LinearRing(pts).is_simple:
+        raise InvalidSpaceError(f"{what} is self-intersecting")
+    return pts
+
+
+def _polygons(geom: Any) -> list[Polygon]:
+    if geom.is_empty:
+        return []
+    if isinstance(geom, Polygon):
+        return [geom]
+    return [g for g in getattr(geom, "geoms", []) if isinstance(g, Polygon) and not g.is_empty]
+
+
+def _oriented(geom: Any) -> Polygon | MultiPolygon:
+    parts = [orient(p, sign=1.0) for p in _polygons(geom)]
+    if len(parts) == 1:
+        return parts[0]
+    return MultiPolygon(parts)
+
+
+def _content_key(walkable: Polygon | MultiPolygon) -> str:
+    # Normalised (ring starts and order fixed) and snapped to a nanometre grid, so a layout
+    # keeps its key through to_dict/from_dict and whatever the winding it was given in.
+    canonical = shapely.normalize(shapely.set_precision(walkable, 1e-9))
+    return hashlib.sha256(b"fairwalk-space-v1" + shapely.to_wkb(canonical)).hexdigest()[:32]

@@ -1,0 +1,50 @@
+"""The ``fairwalk`` command: one entry point, a subcommand per job."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from collections.abc import Sequence
+
+
+def _demo(_: argparse.Namespace) -> int:
+    """Run the controller once on two players in unequal rooms and print its decisions."""
+    from rdw_core import ControllerParams, MultiUserController, PhysicalSpace, SkeletonTable
+    from rdw_core import UserState
+
+    params = ControllerParams()
+    small = SkeletonTable.build(PhysicalSpace.rectangle(2.5, 5, name="2.5 x 5 m"), params)
+    large = SkeletonTable.build(PhysicalSpace.rectangle(8, 8, name="8 x 8 m"), params)
+    users = [
+        UserState(user_id="alice", table=small, x=0.45, y=2.5, heading=math.pi, remaining_distance=20),
+        UserState(user_id="bob", table=large, x=6.0, y=2.0, heading=0.0, remaining_distance=20),
+    ]
+    print("A common reset: alice is at her wall in a 2.5 x 5 m room, bob in an 8 x 8 m room.")
+    for d in MultiUserController(params).on_common_reset(users):
+        heading = "-" if d.reset_heading is None else f"{math.degrees(d.reset_heading):6.1f} deg"
+        dest = "-" if d.destination is None else f"({d.destination[0]:.2f}, {d.destination[1]:.2f})"
+        radius = "straight" if d.curvature == 0 else f"r = {1 / d.curvature:+.1f} m"
+        print(
+            f"  {d.user_id:<6} {d.role.value:<10} turn to {heading}, {radius}, "
+            f"g_t = {d.translation_gain:.3f}, walks {d.walk_time:.2f} s, goes to {dest}"
+        )
+    print(f"  next common reset predicted in {d.bottleneck_time:.2f} s")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="fairwalk", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True)
+    demo = sub.add_parser("demo", help="show one controller decision for two players")
+    demo.set_defaults(run=_demo)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    return int(args.run(args))
+
+
+if __name__ == "__main__":
+    sys.exit(main())

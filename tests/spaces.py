@@ -1,0 +1,42 @@
+"""Layouts shared by the tests."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from rdw_core.space import PhysicalSpace
+
+
+def square(side: float = 5.0) -> PhysicalSpace:
+    return PhysicalSpace.rectangle(side, side, name=f"square-{side}")
+
+
+def disc(radius: float = 3.0, vertices: int = 512) -> PhysicalSpace:
+    a = np.linspace(0, 2 * np.pi, vertices, endpoint=False)
+    return PhysicalSpace(np.c_[radius * np.cos(a), radius * np.sin(a)], name="disc")
+
+
+def l_shape() -> PhysicalSpace:
+    return PhysicalSpace([(0, 0), (6, 0), (6, 3), (3, 3), (3, 6), (0, 6)], name="L")
+
+
+def holed() -> PhysicalSpace:
+    return PhysicalSpace(
+        [(0, 0), (10, 0), (10, 10), (0, 10)],
+        [
+            [(2, 2), (3, 2), (3, 3), (2, 3)],
+            [(7, 2), (8, 2), (8, 3), (7, 3)],
+            [(2, 7), (3, 7), (3, 8), (2, 8)],
+            [(6.5, 6.5), (7.5, 6.5), (7.5, 7.5), (6.5, 7.5)],
+        ],
+        name="holed",
+    )
+
+
+def irregular() -> PhysicalSpace:
+    """Non-convex with a triangular hole and an obstacle against a wall."""
+    return PhysicalSpace(
+        [(0, 0), (7, 0), (7, 2), (5, 4), (7, 6), (0, 6)],
+        [[(1.5, 1.5), (3, 1.5), (2.2, 3)], [(0, 4.5), (1, 4.5), (1, 6), (0, 6)]],
+        name="irregular",
+    )
