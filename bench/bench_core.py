@@ -52,12 +52,20 @@ def bench_max_walk_time() -> None:
     rng = np.random.default_rng(0)
     table = SkeletonTable.build(OBSTACLE_ROOM, P)
     cells = table.positions[rng.integers(len(table), size=20_000)]
-    poses = np.c_[cells + rng.uniform(-0.2, 0.2, cells.shape), rng.uniform(0, 2 * np.pi, len(cells))]
+    poses = np.c_[
+        cells + rng.uniform(-0.2, 0.2, cells.shape), rng.uniform(0, 2 * np.pi, len(cells))
+    ]
     for space, name in ((OBSTACLE_ROOM, OBSTACLE_ROOM.name), (SQUARE, SQUARE.name)):
-        p = poses if space is OBSTACLE_ROOM else np.c_[rng.uniform(0.5, 4.5, (20_000, 2)), poses[:, 2]]
+        p = (
+            poses
+            if space is OBSTACLE_ROOM
+            else np.c_[rng.uniform(0.5, 4.5, (20_000, 2)), poses[:, 2]]
+        )
         runs = timed(lambda s=space, q=p: max_walk_time(s, q, 1.0, P), 3)
         rate = len(p) / statistics.median(runs)
-        print(f"max_walk_time        {name:<28} {rate:12,.0f} poses/s ({2 * P.k + 1} candidates each)")
+        print(
+            f"max_walk_time        {name:<28} {rate:12,.0f} poses/s ({2 * P.k + 1} candidates each)"
+        )
 
 
 def bench_decisions() -> None:
@@ -93,7 +101,10 @@ def bench_decisions() -> None:
                 controller.on_common_reset(users)
                 lat.append(time.perf_counter() - t0)
             p50, p99 = np.percentile(lat[20:], [50, 99]) * 1e3
-            print(f"on_common_reset      {label:<32} {n:2d} users: p50 {p50:6.2f} ms  p99 {p99:6.2f} ms")
+            print(
+                f"on_common_reset      {label:<32} {n:2d} users:"
+                f" p50 {p50:6.2f} ms  p99 {p99:6.2f} ms"
+            )
 
 
 if __name__ == "__main__":

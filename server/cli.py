@@ -10,14 +10,21 @@ from collections.abc import Sequence
 
 def _demo(_: argparse.Namespace) -> int:
     """Run the controller once on two players in unequal rooms and print its decisions."""
-    from rdw_core import ControllerParams, MultiUserController, PhysicalSpace, SkeletonTable
-    from rdw_core import UserState
+    from rdw_core import (
+        ControllerParams,
+        MultiUserController,
+        PhysicalSpace,
+        SkeletonTable,
+        UserState,
+    )
 
     params = ControllerParams()
     small = SkeletonTable.build(PhysicalSpace.rectangle(2.5, 5, name="2.5 x 5 m"), params)
     large = SkeletonTable.build(PhysicalSpace.rectangle(8, 8, name="8 x 8 m"), params)
     users = [
-        UserState(user_id="alice", table=small, x=0.45, y=2.5, heading=math.pi, remaining_distance=20),
+        UserState(
+            user_id="alice", table=small, x=0.45, y=2.5, heading=math.pi, remaining_distance=20
+        ),
         UserState(user_id="bob", table=large, x=6.0, y=2.0, heading=0.0, remaining_distance=20),
     ]
     print("A common reset: alice is at her wall in a 2.5 x 5 m room, bob in an 8 x 8 m room.")
