@@ -12,7 +12,7 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 run: $(STAMP)
-	$(BIN)/fairwalk demo
+	$(BIN)/fairwalk serve
 
 test: $(STAMP)
 	$(BIN)/ruff check .

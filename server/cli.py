@@ -6,6 +6,10 @@ import argparse
 import math
 import sys
 from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from server.settings import Settings
 
 
 def _demo(_: argparse.Namespace) -> int:
@@ -40,9 +44,44 @@ def _demo(_: argparse.Namespace) -> int:
     return 0
 
 
+def _serve(args: argparse.Namespace) -> int:
+    """Run the room service on uvicorn (settings: flags, else FAIRWALK_* variables)."""
+    import uvicorn
+
+    from server.app import create_app
+    from server.settings import Settings
+
+    settings = Settings.from_env(host=args.host, port=args.port, data_dir=args.data_dir)
+    app = create_app(settings)
+    print(f"FairWalk on http://{settings.host}:{settings.port} (data in {settings.data_dir})")
+    uvicorn.run(app, **uvicorn_options(settings))
+    return 0
+
+
+def uvicorn_options(settings: Settings) -> dict[str, Any]:
+    """uvicorn settings the service needs: deflate off, heartbeats, a frame cap."""
+    return {
+        "host": settings.host,
+        "port": settings.port,
+        "ws": "websockets-sansio",
+        "ws_per_message_deflate": False,
+        # The service itself answers over-long frames with an error; this is the hard cap.
+        "ws_max_size": 4 * settings.max_frame,
+        "ws_ping_interval": settings.ping_interval,
+        "ws_ping_timeout": settings.ping_timeout,
+        "log_level": "warning",
+        "timeout_graceful_shutdown": 5,
+    }
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="fairwalk", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
+    serve = sub.add_parser("serve", help="run the room service")
+    serve.add_argument("--host", default=None, help="bind address (default 127.0.0.1)")
+    serve.add_argument("--port", type=int, default=None, help="port (default 8000)")
+    serve.add_argument("--data-dir", default=None, help="where SQLite and the secret live")
+    serve.set_defaults(run=_serve)
     demo = sub.add_parser("demo", help="show one controller decision for two players")
     demo.set_defaults(run=_demo)
     return parser

@@ -1,0 +1,426 @@
+"""The asyncio shell: owns the clock, the sockets, the store and the worker thread.
+
+Rooms are pure (:mod:`server.room`); this module feeds them messages with ``now`` and
+carries out the effects they return.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+import secrets
+import time
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+from typing import Any
+
+from starlette.websockets import WebSocket, WebSocketDisconnect, WebSocketState
+
+from rdw_core.errors import RdwError
+from rdw_core.params import ControllerParams
+from rdw_core.skeleton import SkeletonTable, table_key
+from rdw_core.space import PhysicalSpace
+from server.connection import Connection
+from server.decisions import decide_reset, decide_segment
+from server.effects import Close, DecideReset, DecideSegment, Effect, Log, Send
+from server.metrics import Metrics
+from server.protocol import (
+    PROTOCOL_VERSION,
+    CloseCode,
+    ErrorCode,
+    Hello,
+    ProtocolError,
+    dumps,
+    error,
+    parse_client_message,
+)
+from server.room import Room, RoomConfig
+from server.settings import Settings
+from server.store import Store
+from server.tokens import SeatSigner, load_or_create_secret
+
+log = logging.getLogger("fairwalk")
+
+
+@dataclass
+class LiveRoom:
+    room: Room
+    conns: dict[str, Connection] = field(default_factory=dict)
+    event_seq: int = 0
+    tasks: set[asyncio.Task[None]] = field(default_factory=set)
+
+
+class RateLimiter:
+    """Token bucket: ``rate`` messages a second with a burst of two seconds' worth."""
+
+    def __init__(self, rate: float) -> None:
+        self.rate = rate
+        self.tokens = 2 * rate
+        self.last = time.monotonic()
+        self.strikes = 0
+
+    def allow(self, now: float) -> bool:
+        self.tokens = min(2 * self.rate, self.tokens + (now - self.last) * self.rate)
+        self.last = now
+        if self.tokens >= 1:
+            self.tokens -= 1
+            return True
+        return False
+
+
+class Service:
+    def __init__(self, settings: Settings) -> None:
+        self.settings = settings
+        self.store = Store(
+            settings.data_dir / "fairwalk.sqlite3", batch_interval=settings.log_batch_interval
+        )
+        self.signer = SeatSigner(load_or_create_secret(settings.data_dir))
+        self.rooms: dict[str, LiveRoom] = {}
+        self.metrics = Metrics()
+        self.tables: dict[str, SkeletonTable] = {}
+        self.executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="fairwalk-decide")
+        self._t0_wall = time.time()
+        self._t0_mono = time.monotonic()
+        self._ticker: asyncio.Task[None] | None = None
+        self.interrupted_at_start = self.store.mark_interrupted(self.now())
+
+    def now(self) -> float:
+        """Server time: wall-clock seconds, advancing monotonically."""
+        return self._t0_wall + (time.monotonic() - self._t0_mono)
+
+    # -- life cycle ----------------------------------------------------------------------
+
+    async def start(self) -> None:
+        self._ticker = asyncio.create_task(self._tick_loop(), name="fairwalk-tick")
+
+    async def stop(self) -> None:
+        if self._ticker:
+            self._ticker.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await self._ticker
+        now = self.now()
+        for live in list(self.rooms.values()):
+            self._log(live, Log("shutdown", None, {}), now)
+            for conn in list(live.conns.values()):
+                conn.push(dumps(error(ErrorCode.ROOM_CLOSED, "the server is shutting down")))
+                conn.close(CloseCode.GOING_AWAY)
+            self.store.set_room_state(live.room.room_id, "interrupted", now)
+        for live in list(self.rooms.values()):
+            for conn in list(live.conns.values()):
+                await conn.wait_closed()
+        self.executor.shutdown(wait=True)
+        await asyncio.to_thread(self.store.close)
+
+    async def _tick_loop(self) -> None:
+        interval = self.settings.tick_interval
+        expected = time.monotonic() + interval
+        while True:
+            await asyncio.sleep(max(0.0, expected - time.monotonic()))
+            self.metrics.loop_lag = max(0.0, time.monotonic() - expected)
+            expected = time.monotonic() + interval
+            now = self.now()
+            for live in list(self.rooms.values()):
+                try:
+                    self.dispatch(live, live.room.tick(now))
+                except Exception:  # one broken room must not stop the others' clocks
+                    log.exception("tick failed in room %s", live.room.room_id)
+
+    # -- spaces and tables ---------------------------------------------------------------
+
+    def table_for(self, space_id: str, params: ControllerParams) -> SkeletonTable:
+        """The skeleton table of a stored space for ``params`` (built once, then cached)."""
+        row = self.store.space(space_id)
+        if row is None:
+            raise KeyError(space_id)
+        space = PhysicalSpace.from_dict(row["layout"], buffer=params.buffer)
+        key = table_key(space, params)
+        table = self.tables.get(key)
+        if table is None:
+            if row["table_key"] == key:
+                table = SkeletonTable.from_bytes(row["table"], space, params)
+            else:
+                table = SkeletonTable.build(space, params)
+            self.tables[key] = table
+        return table
+
+    def space_in_use(self, space_id: str) -> bool:
+        return any(
+            p.space_id == space_id
+            for live in self.rooms.values()
+            for p in live.room.players.values()
+        )
+
+    # -- rooms ---------------------------------------------------------------------------
+
+    def create_room(
+        self,
+        *,
+        method: str,
+        max_players: int,
+        target_mode: str,
+        params: ControllerParams,
+        config: dict[str, Any],
+    ) -> LiveRoom:
+        room_id = "rm_" + secrets.token_hex(6)
+        room_config = RoomConfig(
+            seat_ttl=self.settings.seat_ttl,
+            reconnect_grace=self.settings.reconnect_grace,
+            reset_timeout=self.settings.reset_timeout,
+            pose_log_hz=self.settings.pose_log_hz,
+        )
+        now = self.now()
+        room = Room(
+            room_id,
+            method=method,
+            max_players=max_players,
+            target_mode=target_mode,
+            params=params,
+            config=room_config,
+            seed=secrets.randbits(63),
+            now=now,
+        )
+        live = LiveRoom(room)
+        self.rooms[room_id] = live
+        self.store.put_room(room_id, config, "live", now)
+        self._log(live, Log("room_created", None, config), now)
+        return live
+
+    def close_room(self, room_id: str) -> None:
+        live = self.rooms.pop(room_id)
+        now = self.now()
+        self.dispatch(live, live.room.close(now))
+        self.store.set_room_state(room_id, "closed", now)
+
+    # -- effects -------------------------------------------------------------------------
+
+    def dispatch(self, live: LiveRoom, effects: list[Effect]) -> None:
+        now = self.now()
+        for eff in effects:
+            match eff:
+                case Send(to=to, message=message):
+                    text = dumps(message)
+                    if message["type"] == "error":
+                        self.metrics.errors_sent += 1
+                    for pid in to:
+                        conn = live.conns.get(pid)
+                        if conn is None:
+                            continue
+                        if conn.push(text):
+                            self.metrics.messages_out += 1
+                        else:
+                            self._drop_slow(live, conn)
+                case Log():
+                    self._log(live, eff, now)
+                case DecideReset():
+                    self.metrics.resets += 1
+                    self._spawn(live, self._decide_reset(live, eff))
+                case DecideSegment():
+                    self._spawn(live, self._decide_segment(live, eff))
+                case Close(player_id=pid, code=code):
+                    conn = live.conns.pop(pid, None)
+                    if conn is not None:
+                        conn.close(code)
+
+    def _spawn(self, live: LiveRoom, coro: Any) -> None:
+        task = asyncio.ensure_future(coro)
+        live.tasks.add(task)
+        task.add_done_callback(live.tasks.discard)
+
+    def _log(self, live: LiveRoom, eff: Log, now: float) -> None:
+        live.event_seq += 1
+        self.store.append_events(
+            [(live.room.room_id, live.event_seq, now, eff.kind, eff.player_id, eff.data)]
+        )
+
+    def _drop_slow(self, live: LiveRoom, conn: Connection) -> None:
+        self.metrics.dropped_slow += 1
+        live.conns.pop(conn.player_id, None)
+        conn.close(CloseCode.POLICY)
+        self.dispatch(live, live.room.disconnect(conn.player_id, self.now()))
+        self._log(live, Log("slow_consumer", conn.player_id, {}), self.now())
+
+    async def _decide_reset(self, live: LiveRoom, eff: DecideReset) -> None:
+        room = live.room
+        loop = asyncio.get_running_loop()
+        t0 = time.perf_counter()
+        decisions = await loop.run_in_executor(
+            self.executor, decide_reset, room.method, room.controller, eff.users
+        )
+        self.metrics.decision_seconds["reset"].observe(time.perf_counter() - t0)
+        self.dispatch(live, room.apply_reset_decisions(eff.reset_id, decisions, self.now()))
+
+    async def _decide_segment(self, live: LiveRoom, eff: DecideSegment) -> None:
+        room = live.room
+        loop = asyncio.get_running_loop()
+        t0 = time.perf_counter()
+        decision = await loop.run_in_executor(
+            self.executor, decide_segment, room.method, room.controller, eff.user
+        )
+        self.metrics.decision_seconds["segment"].observe(time.perf_counter() - t0)
+        self.dispatch(
+            live, room.apply_segment_decision(eff.player_id, eff.segment, decision, self.now())
+        )
+
+    # -- a player's WebSocket session ----------------------------------------------------
+
+    async def session(self, websocket: WebSocket, room_id: str) -> None:
+        await websocket.accept()
+        live = self.rooms.get(room_id)
+        if live is None:
+            await _refuse(
+                websocket, ErrorCode.ROOM_CLOSED, "no live room with that id", CloseCode.ROOM_CLOSED
+            )
+            return
+        try:
+            raw = await asyncio.wait_for(_receive_frame(websocket), self.settings.hello_timeout)
+        except TimeoutError:
+            await _refuse(
+                websocket,
+                ErrorCode.HELLO_TIMEOUT,
+                f"no hello within {self.settings.hello_timeout:g} s",
+                CloseCode.HELLO_TIMEOUT,
+            )
+            return
+        except WebSocketDisconnect:
+            return
+        try:
+            if raw is None:
+                return
+            hello = parse_client_message(raw)
+            if not isinstance(hello, Hello):
+                raise ProtocolError(ErrorCode.HELLO_REQUIRED, "the first message must be hello")
+            if hello.protocol != PROTOCOL_VERSION:
+                raise ProtocolError(
+                    ErrorCode.UNSUPPORTED_PROTOCOL,
+                    f"protocol {hello.protocol} is not supported; use {PROTOCOL_VERSION}",
+                )
+            now = self.now()
+            if hello.seat_token:
+                claim = self.signer.verify(hello.seat_token, room_id, now)
+                player_id = claim.player_id
+                effects = live.room.connect(player_id, claim.nonce, now)
+            elif hello.reconnect_token:
+                player_id, effects = live.room.reconnect(hello.reconnect_token, now)
+            else:
+                raise ProtocolError(
+                    ErrorCode.BAD_TOKEN, "hello needs a seat_token or reconnect_token"
+                )
+        except ProtocolError as exc:
+            code = CloseCode.AUTH_FAILED if exc.code in _AUTH_CODES else CloseCode.PROTOCOL_ERROR
+            await _refuse(websocket, exc.code, exc.message, code)
+            return
+        old = live.conns.get(player_id)
+        conn = Connection(websocket, player_id, self.settings.outgoing_queue)
+        self.dispatch(live, [e for e in effects if isinstance(e, Close)])
+        if old is not None and old is not conn:
+            old.close(CloseCode.REPLACED)
+        live.conns[player_id] = conn
+        self.dispatch(live, [e for e in effects if not isinstance(e, Close)])
+        try:
+            await self._pump(live, conn)
+        finally:
+            if live.conns.get(player_id) is conn:
+                del live.conns[player_id]
+                self.dispatch(live, live.room.disconnect(player_id, self.now()))
+            conn.close(CloseCode.NORMAL)
+
+    async def _pump(self, live: LiveRoom, conn: Connection) -> None:
+        limiter = RateLimiter(self.settings.max_messages_per_second)
+        ws = conn.websocket
+        while not conn.closed:
+            try:
+                raw = await _receive_frame(ws)
+            except WebSocketDisconnect:
+                return
+            if raw is None:
+                return
+            self.metrics.messages_in += 1
+            if len(raw) > self.settings.max_frame:
+                conn.push(
+                    dumps(
+                        error(
+                            ErrorCode.FRAME_TOO_LARGE,
+                            f"frames are limited to {self.settings.max_frame} bytes",
+                        )
+                    )
+                )
+                conn.close(CloseCode.TOO_BIG)
+                return
+            if not limiter.allow(time.monotonic()):
+                limiter.strikes += 1
+                if limiter.strikes == 1 or limiter.strikes % 50 == 0:
+                    conn.push(
+                        dumps(
+                            error(
+                                ErrorCode.RATE_LIMITED,
+                                f"over {self.settings.max_messages_per_second:g} messages/s",
+                            )
+                        )
+                    )
+                if limiter.strikes > 200:
+                    conn.close(CloseCode.RATE_LIMITED)
+                    return
+                continue
+            try:
+                message = parse_client_message(raw)
+            except ProtocolError as exc:
+                conn.push(dumps(error(exc.code, exc.message)))
+                self.metrics.errors_sent += 1
+                continue
+            if live.room.closed:
+                return
+            try:
+                effects = live.room.handle(conn.player_id, message, self.now())
+            except Exception:  # a bug in one message must not take the room down
+                log.exception("room %s failed on a message", live.room.room_id)
+                conn.push(
+                    dumps(
+                        error(ErrorCode.INVALID_MESSAGE, "the server could not apply that message")
+                    )
+                )
+                continue
+            self.dispatch(live, effects)
+
+
+_AUTH_CODES = {
+    ErrorCode.BAD_TOKEN,
+    ErrorCode.TOKEN_EXPIRED,
+    ErrorCode.TOKEN_REUSED,
+    ErrorCode.WRONG_ROOM,
+}
+
+
+async def _receive_frame(ws: WebSocket) -> str | bytes | None:
+    message = await ws.receive()
+    if message["type"] == "websocket.disconnect":
+        return None
+    text = message.get("text")
+    if text is not None:
+        return str(text)
+    data = message.get("bytes")
+    return bytes(data) if data is not None else b""
+
+
+async def _refuse(ws: WebSocket, code: ErrorCode, message: str, close: int) -> None:
+    with contextlib.suppress(Exception):
+        if ws.application_state is WebSocketState.CONNECTED:
+            await ws.send_text(dumps(error(code, message)))
+            await ws.close(close)
+
+
+def build_space(body: dict[str, Any], params: ControllerParams) -> PhysicalSpace:
+    """A space from the upload body: metres, or a WebXR ``bounds_geometry`` list."""
+    if "bounds_geometry" in body and body["bounds_geometry"] is not None:
+        pts = body["bounds_geometry"]
+        if not isinstance(pts, list) or not all(isinstance(p, dict) for p in pts):
+            raise RdwError("bounds_geometry must be a list of {x, z} points")
+        try:
+            # WebXR floor (x, z) with -z forward maps to our right-handed (x, y) = (x, -z).
+            boundary = [(float(p["x"]), -float(p["z"])) for p in pts]
+        except (KeyError, TypeError, ValueError):
+            raise RdwError("every bounds_geometry point needs numeric x and z") from None
+        return PhysicalSpace(
+            boundary, body.get("obstacles") or (), name=body.get("name") or "", buffer=params.buffer
+        )
+    return PhysicalSpace.from_dict(body, buffer=params.buffer)

@@ -1,0 +1,59 @@
+"""Service settings: defaults, then ``FAIRWALK_*`` environment variables, then CLI flags."""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field, fields, replace
+from pathlib import Path
+from typing import Any
+
+
+@dataclass(frozen=True, kw_only=True)
+class Settings:
+    host: str = "127.0.0.1"
+    port: int = 8000
+    data_dir: Path = Path("data")
+    admin_token: str | None = None
+    cors_origins: tuple[str, ...] = ()
+    public_url: str | None = None  # base for ws_url in seat replies; derived from the request
+    seat_ttl: float = 15.0
+    hello_timeout: float = 5.0
+    reconnect_grace: float = 30.0
+    reset_timeout: float = 20.0
+    pose_log_hz: float = 5.0
+    max_frame: int = 16 * 1024
+    max_messages_per_second: float = 240.0
+    outgoing_queue: int = 256
+    ping_interval: float = 5.0
+    ping_timeout: float = 10.0
+    tick_interval: float = 0.1
+    log_batch_interval: float = 0.05
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    @classmethod
+    def from_env(cls, env: dict[str, str] | None = None, **overrides: Any) -> Settings:
+        env = dict(os.environ if env is None else env)
+        values: dict[str, Any] = {}
+        for f in fields(cls):
+            key = f"FAIRWALK_{f.name.upper()}"
+            if key in env and f.name != "extra":
+                values[f.name] = _convert(f.name, env[key])
+        values.update({k: v for k, v in overrides.items() if v is not None})
+        if "data_dir" in values:
+            values["data_dir"] = Path(values["data_dir"])
+        return replace(cls(), **values)
+
+
+def _convert(name: str, raw: str) -> Any:
+    default = getattr(Settings(), name)
+    if name == "cors_origins":
+        return tuple(o.strip() for o in raw.split(",") if o.strip())
+    if name == "data_dir":
+        return Path(raw)
+    if isinstance(default, bool):
+        return raw.lower() in ("1", "true", "yes")
+    if isinstance(default, int):
+        return int(raw)
+    if isinstance(default, float):
+        return float(raw)
+    return raw or None

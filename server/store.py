@@ -1,0 +1,250 @@
+"""SQLite store (WAL): spaces with their skeleton tables, rooms, and each room's event log.
+
+All writes go through one writer thread that owns the write connection and commits queued
+work in batches, so the event loop never waits on the disk. Reads open their own
+connection in the calling thread (WAL lets them run beside the writer).
+"""
+
+from __future__ import annotations
+
+import queue
+import sqlite3
+import threading
+from collections.abc import Callable, Iterator
+from concurrent.futures import Future
+from pathlib import Path
+from typing import Any
+
+import orjson
+
+SCHEMA = """
+CREATE TABLE IF NOT EXISTS spaces (
+    id TEXT PRIMARY KEY,
+    name TEXT NOT NULL,
+    layout TEXT NOT NULL,
+    table_blob BLOB NOT NULL,
+    table_key TEXT NOT NULL,
+    info TEXT NOT NULL,
+    created REAL NOT NULL
+);
+CREATE TABLE IF NOT EXISTS rooms (
+    id TEXT PRIMARY KEY,
+    config TEXT NOT NULL,
+    state TEXT NOT NULL,
+    created REAL NOT NULL,
+    ended REAL
+);
+CREATE TABLE IF NOT EXISTS events (
+    room_id TEXT NOT NULL,
+    seq INTEGER NOT NULL,
+    t REAL NOT NULL,
+    kind TEXT NOT NULL,
+    player_id TEXT,
+    data TEXT NOT NULL,
+    PRIMARY KEY (room_id, seq)
+);
+"""
+
+_STOP = object()
+
+
+class Store:
+    def __init__(self, path: Path, *, batch_interval: float = 0.05) -> None:
+        self.path = path
+        path.parent.mkdir(parents=True, exist_ok=True)
+        self._batch_interval = batch_interval
+        self._queue: queue.Queue[Any] = queue.Queue()
+        conn = self._connect()
+        conn.executescript(SCHEMA)
+        conn.commit()
+        conn.close()
+        self._thread = threading.Thread(target=self._run, name="fairwalk-store", daemon=True)
+        self._thread.start()
+
+    def _connect(self) -> sqlite3.Connection:
+        conn = sqlite3.connect(self.path, timeout=10.0, check_same_thread=False)
+        conn.execute("PRAGMA journal_mode=WAL")
+        conn.execute("PRAGMA synchronous=NORMAL")
+        return conn
+
+    # -- the writer thread ---------------------------------------------------------------
+
+    def _run(self) -> None:
+        conn = self._connect()
+        stop = False
+        while not stop:
+            item = self._queue.get()
+            batch = [item]
+            try:
+                while True:
+                    batch.append(self._queue.get(timeout=self._batch_interval))
+                    if len(batch) >= 2000:
+                        break
+            except queue.Empty:
+                pass
+            futures: list[tuple[Future[Any], Any]] = []
+            with conn:
+                for work in batch:
+                    if work is _STOP:
+                        stop = True
+                        continue
+                    fn, fut = work
+                    try:
+                        result = fn(conn)
+                        if fut is not None:
+                            futures.append((fut, result))
+                    except Exception as exc:  # the caller sees it; the writer goes on
+                        if fut is not None:
+                            fut.set_exception(exc)
+            for fut, result in futures:
+                fut.set_result(result)
+        conn.close()
+
+    def submit(self, fn: Callable[[sqlite3.Connection], Any]) -> Future[Any]:
+        fut: Future[Any] = Future()
+        self._queue.put((fn, fut))
+        return fut
+
+    def flush(self) -> None:
+        """Block until everything queued so far is committed."""
+        self.submit(lambda conn: None).result(timeout=30)
+
+    def close(self) -> None:
+        self.flush()
+        self._queue.put(_STOP)
+        self._thread.join(timeout=30)
+
+    # -- writes --------------------------------------------------------------------------
+
+    def append_events(
+        self, rows: list[tuple[str, int, float, str, str | None, dict[str, Any]]]
+    ) -> None:
+        encoded = [(r, s, t, k, p, orjson.dumps(d).decode()) for r, s, t, k, p, d in rows]
+        self._queue.put(
+            (
+                lambda conn: conn.executemany(
+                    "INSERT OR REPLACE INTO events VALUES (?, ?, ?, ?, ?, ?)", encoded
+                ),
+                None,
+            )
+        )
+
+    def put_space(
+        self,
+        space_id: str,
+        name: str,
+        layout: dict[str, Any],
+        table: bytes,
+        key: str,
+        info: dict[str, Any],
+        created: float,
+    ) -> Future[Any]:
+        row = (
+            space_id,
+            name,
+            orjson.dumps(layout).decode(),
+            table,
+            key,
+            orjson.dumps(info).decode(),
+            created,
+        )
+        return self.submit(
+            lambda conn: conn.execute("INSERT INTO spaces VALUES (?, ?, ?, ?, ?, ?, ?)", row)
+        )
+
+    def delete_space(self, space_id: str) -> Future[Any]:
+        return self.submit(
+            lambda conn: conn.execute("DELETE FROM spaces WHERE id = ?", (space_id,))
+        )
+
+    def put_room(
+        self, room_id: str, config: dict[str, Any], state: str, created: float
+    ) -> Future[Any]:
+        row = (room_id, orjson.dumps(config).decode(), state, created)
+        return self.submit(
+            lambda conn: conn.execute(
+                "INSERT OR REPLACE INTO rooms (id, config, state, created) VALUES (?, ?, ?, ?)", row
+            )
+        )
+
+    def set_room_state(self, room_id: str, state: str, ended: float | None) -> Future[Any]:
+        return self.submit(
+            lambda conn: conn.execute(
+                "UPDATE rooms SET state = ?, ended = ? WHERE id = ?", (state, ended, room_id)
+            )
+        )
+
+    def mark_interrupted(self, ended: float) -> int:
+        """Rooms left 'live' by a previous run did not end cleanly: say so."""
+        cur = self.submit(
+            lambda conn: conn.execute(
+                "UPDATE rooms SET state = 'interrupted', ended = ? WHERE state = 'live'", (ended,)
+            )
+        )
+        return int(cur.result(timeout=30).rowcount)
+
+    # -- reads (any thread) --------------------------------------------------------------
+
+    def _read(self) -> sqlite3.Connection:
+        conn = sqlite3.connect(self.path, timeout=10.0)
+        conn.row_factory = sqlite3.Row
+        return conn
+
+    def spaces(self) -> list[dict[str, Any]]:
+        with self._read() as conn:
+            rows = conn.execute(
+                "SELECT id, name, info, created FROM spaces ORDER BY created"
+            ).fetchall()
+        return [
+            {"id": r["id"], "name": r["name"], **orjson.loads(r["info"]), "created": r["created"]}
+            for r in rows
+        ]
+
+    def space(self, space_id: str) -> dict[str, Any] | None:
+        with self._read() as conn:
+            r = conn.execute("SELECT * FROM spaces WHERE id = ?", (space_id,)).fetchone()
+        if r is None:
+            return None
+        return {
+            "id": r["id"],
+            "name": r["name"],
+            "layout": orjson.loads(r["layout"]),
+            "table": bytes(r["table_blob"]),
+            "table_key": r["table_key"],
+            "info": orjson.loads(r["info"]),
+            "created": r["created"],
+        }
+
+    def rooms(self) -> list[dict[str, Any]]:
+        with self._read() as conn:
+            rows = conn.execute("SELECT * FROM rooms ORDER BY created").fetchall()
+        return [
+            {
+                "id": r["id"],
+                **orjson.loads(r["config"]),
+                "state": r["state"],
+                "created": r["created"],
+                "ended": r["ended"],
+            }
+            for r in rows
+        ]
+
+    def room(self, room_id: str) -> dict[str, Any] | None:
+        return next((r for r in self.rooms() if r["id"] == room_id), None)
+
+    def events(self, room_id: str) -> Iterator[dict[str, Any]]:
+        conn = self._read()
+        try:
+            for r in conn.execute(
+                "SELECT seq, t, kind, player_id, data FROM events WHERE room_id = ? ORDER BY seq",
+                (room_id,),
+            ):
+                yield {
+                    "seq": r["seq"],
+                    "t": r["t"],
+                    "kind": r["kind"],
+                    "player_id": r["player_id"],
+                    "data": orjson.loads(r["data"]),
+                }
+        finally:
+            conn.close()
