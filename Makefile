@@ -17,7 +17,7 @@ run: $(STAMP)
 test: $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
-	$(BIN)/mypy rdw_core
+	$(BIN)/mypy rdw_core server clients
 	$(BIN)/pytest
 
 bench: $(STAMP)

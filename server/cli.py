@@ -6,10 +6,6 @@ import argparse
 import math
 import sys
 from collections.abc import Sequence
-from typing import TYPE_CHECKING, Any
-
-if TYPE_CHECKING:
-    from server.settings import Settings
 
 
 def _demo(_: argparse.Namespace) -> int:
@@ -46,32 +42,13 @@ def _demo(_: argparse.Namespace) -> int:
 
 def _serve(args: argparse.Namespace) -> int:
     """Run the room service on uvicorn (settings: flags, else FAIRWALK_* variables)."""
-    import uvicorn
-
-    from server.app import create_app
+    from server.runner import make_server
     from server.settings import Settings
 
     settings = Settings.from_env(host=args.host, port=args.port, data_dir=args.data_dir)
-    app = create_app(settings)
     print(f"FairWalk on http://{settings.host}:{settings.port} (data in {settings.data_dir})")
-    uvicorn.run(app, **uvicorn_options(settings))
+    make_server(settings).run()
     return 0
-
-
-def uvicorn_options(settings: Settings) -> dict[str, Any]:
-    """uvicorn settings the service needs: deflate off, heartbeats, a frame cap."""
-    return {
-        "host": settings.host,
-        "port": settings.port,
-        "ws": "websockets-sansio",
-        "ws_per_message_deflate": False,
-        # The service itself answers over-long frames with an error; this is the hard cap.
-        "ws_max_size": 4 * settings.max_frame,
-        "ws_ping_interval": settings.ping_interval,
-        "ws_ping_timeout": settings.ping_timeout,
-        "log_level": "warning",
-        "timeout_graceful_shutdown": 5,
-    }
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -83,6 +83,7 @@ class Service:
         self._t0_wall = time.time()
         self._t0_mono = time.monotonic()
         self._ticker: asyncio.Task[None] | None = None
+        self._draining = False
         self.interrupted_at_start = self.store.mark_interrupted(self.now())
 
     def now(self) -> float:
@@ -94,21 +95,29 @@ class Service:
     async def start(self) -> None:
         self._ticker = asyncio.create_task(self._tick_loop(), name="fairwalk-tick")
 
-    async def stop(self) -> None:
-        if self._ticker:
-            self._ticker.cancel()
-            with contextlib.suppress(asyncio.CancelledError):
-                await self._ticker
+    async def drain(self) -> None:
+        """Tell every player the server is going away (close 1001) and log it."""
+        if self._draining:
+            return
+        self._draining = True
         now = self.now()
+        closing = []
         for live in list(self.rooms.values()):
             self._log(live, Log("shutdown", None, {}), now)
             for conn in list(live.conns.values()):
                 conn.push(dumps(error(ErrorCode.ROOM_CLOSED, "the server is shutting down")))
                 conn.close(CloseCode.GOING_AWAY)
+                closing.append(conn)
             self.store.set_room_state(live.room.room_id, "interrupted", now)
-        for live in list(self.rooms.values()):
-            for conn in list(live.conns.values()):
-                await conn.wait_closed()
+        for conn in closing:
+            await conn.wait_closed()
+
+    async def stop(self) -> None:
+        if self._ticker:
+            self._ticker.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await self._ticker
+        await self.drain()
         self.executor.shutdown(wait=True)
         await asyncio.to_thread(self.store.close)
 
@@ -324,6 +333,9 @@ class Service:
                 del live.conns[player_id]
                 self.dispatch(live, live.room.disconnect(player_id, self.now()))
             conn.close(CloseCode.NORMAL)
+            # Let queued frames (an error, say) and the close frame go out before the
+            # handler returns and the server drops the socket.
+            await conn.wait_closed()
 
     async def _pump(self, live: LiveRoom, conn: Connection) -> None:
         limiter = RateLimiter(self.settings.max_messages_per_second)

@@ -11,10 +11,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-import uvicorn
-
-from server.app import create_app
-from server.cli import uvicorn_options
+from server.runner import make_server
 from server.settings import Settings
 
 
@@ -25,10 +22,8 @@ class LiveServer:
         self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         self.sock.bind(("127.0.0.1", 0))
         self.port = self.sock.getsockname()[1]
-        self.app = create_app(settings)
-        opts = uvicorn_options(settings)
-        opts.update(host="127.0.0.1", port=self.port, lifespan="on")
-        self.server = uvicorn.Server(uvicorn.Config(self.app, **opts))
+        self.server = make_server(settings)
+        self.app = self.server.app
         self.thread = threading.Thread(target=self._run, daemon=True)
 
     @property
@@ -51,6 +46,8 @@ class LiveServer:
             time.sleep(0.01)
 
     def stop(self) -> None:
+        if not self.thread.is_alive():
+            return
         self.server.should_exit = True
         self.thread.join(timeout=15)
         self.sock.close()

@@ -1,0 +1,45 @@
+"""uvicorn, configured for the service, with a shutdown that tells players first."""
+
+from __future__ import annotations
+
+import socket
+from typing import Any
+
+import uvicorn
+from fastapi import FastAPI
+
+from server.app import create_app
+from server.settings import Settings
+
+
+def uvicorn_options(settings: Settings) -> dict[str, Any]:
+    """uvicorn settings the service needs: deflate off, heartbeats, a frame cap."""
+    return {
+        "host": settings.host,
+        "port": settings.port,
+        "ws": "websockets-sansio",
+        "ws_per_message_deflate": False,
+        # The service itself answers over-long frames with an error; this is the hard cap.
+        "ws_max_size": 4 * settings.max_frame,
+        "ws_ping_interval": settings.ping_interval,
+        "ws_ping_timeout": settings.ping_timeout,
+        "log_level": "warning",
+        "timeout_graceful_shutdown": 5,
+        "lifespan": "on",
+    }
+
+
+class FairWalkServer(uvicorn.Server):
+    """On shutdown, players get an error and close code 1001 before uvicorn's own 1012."""
+
+    def __init__(self, app: FastAPI, settings: Settings) -> None:
+        super().__init__(uvicorn.Config(app, **uvicorn_options(settings)))
+        self.app = app
+
+    async def shutdown(self, sockets: list[socket.socket] | None = None) -> None:
+        await self.app.state.service.drain()
+        await super().shutdown(sockets)
+
+
+def make_server(settings: Settings) -> FairWalkServer:
+    return FairWalkServer(create_app(settings), settings)

@@ -1,0 +1,227 @@
+"""The room state machine on its own: no sockets, a fake clock."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import pytest
+
+from rdw_core.params import ControllerParams
+from rdw_core.skeleton import SkeletonTable
+from rdw_core.space import PhysicalSpace
+from server.decisions import decide_reset, decide_segment
+from server.effects import Close, DecideReset, DecideSegment, Effect, Log, Send
+from server.protocol import Pose, ResetDone, Target, parse_client_message
+from server.room import Phase, Room, RoomConfig, RoomError
+
+P = ControllerParams()
+SMALL = SkeletonTable.build(PhysicalSpace.rectangle(3, 3), P)
+LARGE = SkeletonTable.build(PhysicalSpace.rectangle(8, 8), P)
+
+
+class Harness:
+    """Drives a room like the shell would, running decisions synchronously."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        self.now = 100.0
+        self.room = Room("rm_test", config=RoomConfig(reset_timeout=5.0), now=self.now, **kwargs)
+        self.inbox: dict[str, list[dict[str, Any]]] = {}
+        self.logs: list[Log] = []
+        self.closed: list[Close] = []
+        self.seq: dict[str, int] = {}
+
+    def run(self, effects: list[Effect]) -> None:
+        for eff in effects:
+            if isinstance(eff, Send):
+                for pid in eff.to:
+                    if self.room.players.get(pid) and self.room.players[pid].connected:
+                        self.inbox.setdefault(pid, []).append(eff.message)
+            elif isinstance(eff, Log):
+                self.logs.append(eff)
+            elif isinstance(eff, Close):
+                self.closed.append(eff)
+            elif isinstance(eff, DecideReset):
+                decisions = decide_reset(self.room.method, self.room.controller, eff.users)
+                self.run(self.room.apply_reset_decisions(eff.reset_id, decisions, self.now))
+            elif isinstance(eff, DecideSegment):
+                d = decide_segment(self.room.method, self.room.controller, eff.user)
+                self.run(self.room.apply_segment_decision(eff.player_id, eff.segment, d, self.now))
+
+    def join(self, pid: str, table: SkeletonTable) -> None:
+        self.run(self.room.reserve_seat(pid, pid, "sp", table, self.now))
+        self.run(self.room.connect(pid, f"nonce-{pid}", self.now))
+
+    def pose(
+        self, pid: str, phys: tuple[float, float, float], virt: tuple[float, float, float]
+    ) -> None:
+        self.seq[pid] = self.seq.get(pid, 0) + 1
+        msg = Pose.model_validate(
+            {
+                "type": "pose",
+                "seq": self.seq[pid],
+                "t": self.now,
+                "physical": dict(zip("xyh", phys, strict=True)) | {"heading": phys[2]},
+                "virtual": {"x": virt[0], "y": virt[1], "heading": virt[2]},
+            }
+        )
+        self.run(self.room.handle(pid, msg, self.now))
+
+    def types(self, pid: str) -> list[str]:
+        return [m["type"] for m in self.inbox.get(pid, [])]
+
+    def last(self, pid: str, kind: str) -> dict[str, Any]:
+        return next(m for m in reversed(self.inbox[pid]) if m["type"] == kind)
+
+
+def walk_into_wall(h: Harness, pid: str = "a") -> None:
+    """Player ``pid`` in the 3 m room walks toward x = 3 until a reset is due."""
+    x = 1.5
+    while h.room.reset is None and x < 3:
+        h.now += 0.05
+        x += 0.05
+        h.pose(pid, (x, 1.5, 0.0), (x, 0.0, 0.0))
+
+
+def test_a_wall_resets_everyone_and_all_resume_together() -> None:
+    h = Harness()
+    h.join("a", SMALL)
+    h.join("b", LARGE)
+    h.pose("b", (4.0, 4.0, 0.0), (10.0, 10.0, 0.0))
+    walk_into_wall(h)
+    assert h.room.reset is not None and h.room.reset.decided
+    ra, rb = h.last("a", "reset"), h.last("b", "reset")
+    assert ra["reset_id"] == rb["reset_id"] == 1
+    assert ra["cause"] == rb["cause"] == {"player_id": "a", "reason": "boundary"}
+    assert 2.4 <= ra["position"]["x"] <= 2.6  # due at 2.6, less the look-ahead
+    # While the reset is open, nobody's virtual position advances.
+    frozen = h.room.players["b"].virt
+    h.now += 0.1
+    h.pose("b", (4.1, 4.0, 0.5), (11.0, 10.0, 0.0))
+    assert h.room.players["b"].virt == frozen
+    h.run(h.room.handle("a", ResetDone(type="reset_done", reset_id=1), h.now))
+    assert "resume" not in h.types("a")
+    h.run(h.room.handle("b", ResetDone(type="reset_done", reset_id=1), h.now))
+    assert "resume" in h.types("a") and "resume" in h.types("b")
+    assert h.types("a")[-1] == "gains" and h.types("b")[-1] == "gains"
+    assert h.room.common_resets == 1 and h.room.players["a"].resets_triggered == 1
+    kinds = [e.kind for e in h.logs]
+    order = [
+        kinds.index(k) for k in ("reset_triggered", "decision", "reset", "reset_done", "resume")
+    ]
+    assert order == sorted(order)
+
+
+def test_a_reset_that_cannot_finish_times_out_and_the_absent_player_is_told() -> None:
+    h = Harness()
+    h.join("a", SMALL)
+    h.join("b", LARGE)
+    walk_into_wall(h)
+    h.run(h.room.disconnect("b", h.now))
+    h.run(h.room.handle("a", ResetDone(type="reset_done", reset_id=1), h.now))
+    assert "resume" not in h.types("a")
+    h.now += 6.0
+    h.run(h.room.tick(h.now))
+    resume = h.last("a", "resume")
+    assert resume["missing"] == ["b"]
+    token = h.room.players["b"].reconnect_token
+    h.inbox["b"] = []
+    pid, effects = h.room.reconnect(token, h.now)
+    h.run(effects)
+    assert pid == "b"
+    assert h.types("b")[0] == "welcome"
+    missed = h.last("b", "resume")
+    assert missed["missed"] is True and missed["reset_id"] == 1
+
+
+def test_seats_expire_and_dropped_players_leave_after_the_grace() -> None:
+    h = Harness()
+    h.run(h.room.reserve_seat("x", "x", "sp", SMALL, h.now))
+    h.join("a", SMALL)
+    h.now += 16
+    h.run(h.room.tick(h.now))
+    assert "x" not in h.room.players
+    h.run(h.room.disconnect("a", h.now))
+    h.now += 29
+    h.run(h.room.tick(h.now))
+    assert "a" in h.room.players
+    h.now += 2
+    h.run(h.room.tick(h.now))
+    assert "a" not in h.room.players
+
+
+def test_full_room_and_bad_method() -> None:
+    h = Harness(max_players=1)
+    h.join("a", SMALL)
+    with pytest.raises(RoomError, match="full"):
+        h.room.reserve_seat("b", "b", "sp", SMALL, h.now)
+    with pytest.raises(RoomError, match="unknown method"):
+        Room("r", method="s2c")
+
+
+def test_bad_poses_get_errors_and_change_nothing() -> None:
+    h = Harness()
+    h.join("a", SMALL)
+    h.pose("a", (1.0, 1.0, 0.0), (0.0, 0.0, 0.0))
+    before = h.room.players["a"].phys
+    stale = Pose.model_validate(
+        {
+            "type": "pose",
+            "seq": 1,
+            "t": 0,
+            "physical": {"x": 2, "y": 2, "heading": 0},
+            "virtual": {"x": 0, "y": 0, "heading": 0},
+        }
+    )
+    h.run(h.room.handle("a", stale, h.now))
+    assert h.last("a", "error")["code"] == "seq_backwards"
+    h.pose("a", (9.0, 9.0, 0.0), (0.0, 0.0, 0.0))
+    assert h.last("a", "error")["code"] == "pose_outside_space"
+    assert h.room.players["a"].phys == before
+    h.run(h.room.handle("a", ResetDone(type="reset_done", reset_id=42), h.now))
+    assert h.last("a", "error")["code"] == "unknown_reset"
+
+
+def test_segment_start_is_detected_and_gets_gains() -> None:
+    h = Harness()
+    h.join("a", LARGE)
+    h.run(h.room.handle("a", Target(type="target", x=5.0, y=0.0), h.now))
+    for i in range(10):
+        h.now += 0.05
+        h.pose("a", (2.0 + 0.05 * i, 4.0, 0.0), (0.05 * i, 0.0, 0.0))
+    assert h.room.players["a"].phase is Phase.WALKING
+    gains = h.last("a", "gains")
+    assert gains["segment"] == 1
+    assert abs(gains["curvature"]) <= 1 / P.min_radius + 1e-12
+    assert P.gain_t_min <= gains["translation"] <= P.gain_t_max
+
+
+def test_random_target_mode_hands_out_targets_and_refuses_client_targets() -> None:
+    h = Harness(target_mode="random", seed=3)
+    h.join("a", LARGE)
+    h.run(h.room.handle("a", Target(type="target", x=1.0, y=1.0), h.now))
+    assert h.last("a", "error")["code"] == "target_not_allowed"
+    h.room.players["a"].target = (0.1, 0.0)
+    h.pose("a", (4.0, 4.0, 0.0), (0.0, 0.0, 0.0))
+    t = h.last("a", "target")
+    assert 2.0 <= math.hypot(t["x"], t["y"]) <= 8.0
+
+
+def test_speed_estimate_is_the_mean_of_the_last_segment() -> None:
+    h = Harness()
+    h.join("a", LARGE)
+    h.run(h.room.handle("a", Target(type="target", x=3.0, y=0.0), h.now))
+    x = 0.0
+    while h.room.players["a"].target is not None and x < 4:
+        h.now += 0.1
+        x += 0.08  # 0.8 m/s virtual
+        h.pose("a", (1.0 + x, 4.0, 0.0), (x, 0.0, 0.0))
+    assert h.room.players["a"].speed == pytest.approx(0.8, rel=0.1)
+
+
+def test_hello_after_hello_is_an_error() -> None:
+    h = Harness()
+    h.join("a", SMALL)
+    hello = parse_client_message('{"type": "hello", "protocol": 1, "seat_token": "x"}')
+    h.run(h.room.handle("a", hello, h.now))
+    assert h.last("a", "error")["code"] == "invalid_message"

@@ -1,0 +1,290 @@
+"""The service over real sockets: uvicorn on an ephemeral loopback port, websockets client."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+import websockets
+
+from server.settings import Settings
+from tests.live_server import LiveServer, live_server
+from tests.wsclient import Player, ahttp, connect, http, new_room, new_space, run, seat
+
+
+@pytest.fixture
+def srv(tmp_path: Path) -> Iterator[LiveServer]:
+    with live_server(tmp_path, reset_timeout=1.5, hello_timeout=0.5, seat_ttl=3.0) as s:
+        yield s
+
+
+async def walk_to_wall(p: Player, y: float = 1.5) -> None:
+    """Walk +x from the middle of a 3 m room at 1 m/s, 20 poses a second, until reset."""
+    x = 1.5
+    for _ in range(60):
+        x += 0.05
+        await p.pose(x, y, 0.0, x, 0.0)
+        await asyncio.sleep(0.05)
+        await p.poll()
+        if any(m["type"] == "reset" for m in p.received):
+            return
+
+
+async def join_three(srv: LiveServer) -> tuple[str, list[Player]]:
+    base = srv.http
+    spaces = [await new_space(base, 3, 3), await new_space(base, 5, 5), await new_space(base, 8, 4)]
+    room = await new_room(base, method="bottleneck", max_players=3)
+    players = []
+    for i, sp in enumerate(spaces):
+        s = await seat(base, room, sp, f"p{i}")
+        players.append(await Player.join(s["ws_url"], seat_token=s["seat_token"]))
+    return room, players
+
+
+def test_a_wall_resets_every_player_and_all_resume(srv: LiveServer) -> None:
+    async def scenario() -> None:
+        room, (a, b, c) = await join_three(srv)
+        await b.pose(2.5, 2.5, 0.0, 10, 10)
+        await c.pose(4.0, 2.0, 1.0, -5, 3)
+        await walk_to_wall(a)
+        resets = [await p.expect("reset") for p in (a, b, c)]
+        assert len({r["reset_id"] for r in resets}) == 1
+        assert all(r["cause"]["player_id"] == a.welcome["player_id"] for r in resets)
+        for p, r in zip((a, b, c), resets, strict=True):
+            await p.send(type="reset_done", reset_id=r["reset_id"])
+        resumes = [await p.expect("resume") for p in (a, b, c)]
+        assert {r["reset_id"] for r in resumes} == {resets[0]["reset_id"]}
+        gains = [await p.expect("gains") for p in (a, b, c)]
+        assert all(abs(g["curvature"]) <= 1 / 7.5 + 1e-9 for g in gains)
+        status, events = await ahttp("GET", f"{srv.http}/v1/rooms/{room}/events")
+        assert status == 200
+        kinds = [json.loads(line)["kind"] for line in events.strip().splitlines()]
+        for kind in ("join", "reset_triggered", "decision", "reset", "reset_done", "resume"):
+            assert kind in kinds, kind
+        firsts = [kinds.index(k) for k in ("join", "reset_triggered", "reset", "resume")]
+        assert firsts == sorted(firsts)
+        assert kinds.count("decision") == 3 and kinds.count("reset_done") == 3
+        assert kinds.index("resume") > max(i for i, k in enumerate(kinds) if k == "reset_done")
+        _, snap = await ahttp("GET", f"{srv.http}/v1/rooms/{room}")
+        assert snap["common_resets"] == 1
+        assert snap["players"][0]["resets_triggered"] == 1
+        _, csv_text = await ahttp("GET", f"{srv.http}/v1/rooms/{room}/events?format=csv")
+        assert csv_text.splitlines()[0] == "seq,t,kind,player_id,data"
+        for p in (a, b, c):
+            await p.close()
+
+    run(scenario, 30)
+
+
+@pytest.mark.parametrize(
+    ("frame", "code"),
+    [
+        ("{not json", "bad_json"),
+        ('{"type": "teleport"}', "unknown_type"),
+        ('{"type": "pose", "seq": 1}', "invalid_message"),
+        ('{"type": "ping", "t": NaN}', "bad_json"),
+        ('{"type": "ping", "t": 1e999}', "bad_json"),
+        ('{"type": "target", "x": 1e9, "y": 0}', "invalid_message"),
+        ("[1, 2]", "invalid_message"),
+    ],
+)
+def test_bad_frames_get_a_stable_error_and_the_room_goes_on(
+    srv: LiveServer, frame: str, code: str
+) -> None:
+    async def scenario() -> None:
+        _, (a, b, _c) = await join_three(srv)
+        await a.send_raw(frame)
+        err = await a.expect("error")
+        assert err["code"] == code and err["message"]
+        await a.send(type="ping", t=1.0)
+        assert (await a.expect("pong"))["t"] == 1.0
+        await b.send(type="ping", t=2.0)
+        assert (await b.expect("pong"))["t"] == 2.0
+
+    run(scenario, 20)
+
+
+def test_pose_errors(srv: LiveServer) -> None:
+    async def scenario() -> None:
+        _, (a, _b, _c) = await join_three(srv)
+        await a.pose(1.0, 1.0, 0.0, 0, 0)
+        a.seq = 0
+        await a.pose(1.0, 1.0, 0.0, 0, 0)
+        assert (await a.expect("error"))["code"] == "seq_backwards"
+        a.seq = 10
+        await a.pose(50.0, 1.0, 0.0, 0, 0)
+        assert (await a.expect("error"))["code"] == "pose_outside_space"
+        await a.send(type="reset_done", reset_id=7)
+        assert (await a.expect("error"))["code"] == "unknown_reset"
+
+    run(scenario, 20)
+
+
+def test_tokens_are_checked(srv: LiveServer, tmp_path: Path) -> None:
+    async def refused(url: str, hello: dict[str, object]) -> tuple[str, int | None]:
+        ws = await connect(url)
+        await ws.send(json.dumps({"type": "hello", "protocol": 1, **hello}))
+        err = json.loads(await asyncio.wait_for(ws.recv(), 5))
+        with pytest.raises(websockets.ConnectionClosed):
+            await asyncio.wait_for(ws.recv(), 5)
+        return err["code"], ws.close_code
+
+    async def scenario() -> None:
+        base = srv.http
+        sp = await new_space(base, 4, 4)
+        room1, room2 = await new_room(base), await new_room(base)
+        s1 = await seat(base, room1, sp, "a")
+        url2 = s1["ws_url"].replace(room1, room2)
+        assert await refused(url2, {"seat_token": s1["seat_token"]}) == ("wrong_room", 4003)
+        assert await refused(s1["ws_url"], {"seat_token": "x.y"}) == ("bad_token", 4003)
+        forged = s1["seat_token"][:-3] + ("AAA" if not s1["seat_token"].endswith("AAA") else "BBB")
+        assert (await refused(s1["ws_url"], {"seat_token": forged}))[0] == "bad_token"
+        p = await Player.join(s1["ws_url"], seat_token=s1["seat_token"])
+        assert await refused(s1["ws_url"], {"seat_token": s1["seat_token"]}) == (
+            "token_reused",
+            4003,
+        )
+        assert await refused(s1["ws_url"], {"reconnect_token": "nope"}) == ("bad_token", 4003)
+        assert await refused(s1["ws_url"], {"seat_token": s1["seat_token"], "protocol": 9}) == (
+            "unsupported_protocol",
+            4002,
+        )
+        s2 = await seat(base, room1, sp, "b")
+        await asyncio.sleep(3.2)
+        assert await refused(s2["ws_url"], {"seat_token": s2["seat_token"]}) == (
+            "token_expired",
+            4003,
+        )
+        # No hello at all: the server gives up after hello_timeout.
+        ws = await connect(s1["ws_url"])
+        err = json.loads(await asyncio.wait_for(ws.recv(), 5))
+        assert err["code"] == "hello_timeout"
+        with pytest.raises(websockets.ConnectionClosed):
+            await asyncio.wait_for(ws.recv(), 5)
+        assert ws.close_code == 4004
+        await p.close()
+
+    run(scenario, 30)
+
+
+def test_frame_limit_and_rate_limit(tmp_path: Path) -> None:
+    async def scenario(server: LiveServer) -> None:
+        _, (a, b, _c) = await join_three(server)
+        for _ in range(60):
+            await b.send(type="ping", t=0.0)
+        assert (await b.expect("error"))["code"] == "rate_limited"
+        await a.send_raw(json.dumps({"type": "ping", "t": 0, "pad": "x" * 20_000}))
+        assert (await a.expect("error"))["code"] == "frame_too_large"
+        with pytest.raises(websockets.ConnectionClosed):
+            await a.expect("never")
+        assert a.ws.close_code == 1009
+
+    with live_server(tmp_path, max_messages_per_second=10.0) as server:
+        run(lambda: scenario(server), 20)
+
+
+def test_drop_during_reset_does_not_block_resume_and_reconnect_restores(srv: LiveServer) -> None:
+    async def scenario() -> None:
+        _, (a, b, c) = await join_three(srv)
+        await walk_to_wall(a)
+        rid = (await a.expect("reset"))["reset_id"]
+        await c.expect("reset")
+        token = b.welcome["reconnect_token"]
+        await b.ws.close()
+        await a.send(type="reset_done", reset_id=rid)
+        await c.send(type="reset_done", reset_id=rid)
+        resume = await a.expect("resume", timeout=5)
+        assert resume["missing"] == [b.welcome["player_id"]]
+        back = await Player.join(srv_ws(a), reconnect_token=token)
+        assert back.welcome["player_id"] == b.welcome["player_id"]
+        missed = await back.expect("resume")
+        assert missed["missed"] is True and missed["reset_id"] == rid
+        joined = await a.expect("player_joined")
+        assert joined["player_id"] == b.welcome["player_id"]
+
+    def srv_ws(p: Player) -> str:
+        return f"ws://127.0.0.1:{srv.port}/v1/rooms/{p.welcome['room_id']}/ws"
+
+    run(scenario, 30)
+
+
+def test_http_api_validates_and_guards(tmp_path: Path) -> None:
+    with live_server(tmp_path, admin_token="s3cret") as server:
+        base = server.http
+        status, body = http(
+            "POST", f"{base}/v1/spaces", {"boundary": [[0, 0], [2, 2], [2, 0], [0, 2]]}
+        )
+        assert status == 422 and "self-intersecting" in body["detail"]
+        status, body = http(
+            "POST",
+            f"{base}/v1/spaces",
+            {
+                "name": "webxr",
+                "bounds_geometry": [
+                    {"x": -2, "z": -1.5},
+                    {"x": 2, "z": -1.5},
+                    {"x": 2, "z": 1.5},
+                    {"x": -2, "z": 1.5},
+                ],
+            },
+        )
+        assert status == 201 and body["area"] == pytest.approx(12.0)
+        sid = body["id"]
+        assert body["table"]["cells"] > 0
+        status, got = http("GET", f"{base}/v1/spaces/{sid}")
+        assert status == 200 and len(got["boundary"]) == 4
+        assert http("GET", f"{base}/v1/spaces/sp_missing")[0] == 404
+        status, room = http("POST", f"{base}/v1/rooms", {"method": "magic"})
+        assert status == 422 and "magic" in room["detail"]
+        status, room = http("POST", f"{base}/v1/rooms", {"params": {"k": 0}})
+        assert status == 422 and "k=0" in room["detail"]
+        status, room = http("POST", f"{base}/v1/rooms", {"max_players": 1})
+        rid = room["id"]
+        assert (
+            http("POST", f"{base}/v1/rooms/{rid}/seats", {"name": "a", "space_id": sid})[0] == 201
+        )
+        status, body = http("POST", f"{base}/v1/rooms/{rid}/seats", {"name": "b", "space_id": sid})
+        assert status == 409 and "full" in body["detail"]
+        assert http("DELETE", f"{base}/v1/spaces/{sid}")[0] == 401
+        auth = {"Authorization": "Bearer s3cret"}
+        assert http("DELETE", f"{base}/v1/spaces/{sid}", headers=auth)[0] == 409
+        assert http("DELETE", f"{base}/v1/rooms/{rid}", headers=auth)[0] == 204
+        assert http("DELETE", f"{base}/v1/spaces/{sid}", headers=auth)[0] == 204
+        status, text = http("GET", f"{base}/metrics")
+        assert status == 200 and "fairwalk_rooms 0" in text and "fairwalk_decision_seconds" in text
+        assert http("GET", f"{base}/healthz")[1]["status"] == "ok"
+        assert http("GET", f"{base}/docs")[0] == 200
+
+
+def test_restart_keeps_spaces_and_logs_and_says_rooms_were_interrupted(tmp_path: Path) -> None:
+    server = LiveServer(Settings.from_env({}, data_dir=tmp_path))
+    server.start()
+    ids: dict[str, str] = {}
+
+    async def first_run() -> None:
+        ids["space"] = await new_space(server.http, 4, 4, "kept")
+        ids["room"] = await new_room(server.http)
+        s = await seat(server.http, ids["room"], ids["space"], "a")
+        p = await Player.join(s["ws_url"], seat_token=s["seat_token"])
+        await p.pose(2.0, 2.0, 0.0, 0.0, 0.0)
+        await p.send(type="ping", t=0.0)
+        await p.expect("pong")
+        await asyncio.to_thread(server.stop)  # graceful: clients hear 1001
+        with pytest.raises(websockets.ConnectionClosed):
+            await p.expect("never", timeout=10)
+        assert p.ws.close_code == 1001
+
+    try:
+        run(first_run, 30)
+    finally:
+        server.stop()
+    with live_server(tmp_path) as again:
+        spaces = http("GET", f"{again.http}/v1/spaces")[1]
+        assert [s["id"] for s in spaces] == [ids["space"]]
+        assert http("GET", f"{again.http}/v1/rooms/{ids['room']}")[1]["state"] == "interrupted"
+        events = http("GET", f"{again.http}/v1/rooms/{ids['room']}/events")[1]
+        kinds = [json.loads(line)["kind"] for line in events.strip().splitlines()]
+        assert "join" in kinds and "pose" in kinds and "shutdown" in kinds

@@ -1,0 +1,157 @@
+"""Small test clients: HTTP through urllib, players through the websockets client."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import urllib.error
+import urllib.request
+from typing import Any
+
+import websockets
+from websockets.asyncio.client import ClientConnection
+
+
+def http(
+    method: str, url: str, body: Any = None, headers: dict[str, str] | None = None
+) -> tuple[int, Any]:
+    data = None if body is None else json.dumps(body).encode()
+    req = urllib.request.Request(
+        url,
+        data=data,
+        method=method,
+        headers={"Content-Type": "application/json", **(headers or {})},
+    )
+    try:
+        with urllib.request.urlopen(req, timeout=10) as r:
+            raw = r.read()
+            status = r.status
+    except urllib.error.HTTPError as exc:
+        raw, status = exc.read(), exc.code
+    text = raw.decode()
+    try:
+        return status, json.loads(text) if text else None
+    except json.JSONDecodeError:
+        return status, text
+
+
+async def ahttp(
+    method: str, url: str, body: Any = None, headers: dict[str, str] | None = None
+) -> tuple[int, Any]:
+    return await asyncio.to_thread(http, method, url, body, headers)
+
+
+OPEN: list[ClientConnection] = []
+
+
+async def close_all() -> None:
+    """Close every client socket a test opened (even when the test failed)."""
+    while OPEN:
+        ws = OPEN.pop()
+        await ws.close()
+
+
+def run(scenario: Any, timeout: float) -> None:
+    """Run an async scenario with a deadline, closing its sockets afterwards."""
+
+    async def main() -> None:
+        try:
+            await asyncio.wait_for(scenario(), timeout)
+        finally:
+            await close_all()
+
+    asyncio.run(main())
+
+
+async def connect(url: str) -> ClientConnection:
+    ws = await websockets.connect(url, open_timeout=5, close_timeout=2)
+    OPEN.append(ws)
+    return ws
+
+
+class Player:
+    """One headset: a WebSocket plus everything it has received."""
+
+    def __init__(self, ws: ClientConnection) -> None:
+        self.ws = ws
+        self.received: list[dict[str, Any]] = []  # everything, in order
+        self.pending: list[dict[str, Any]] = []  # not yet taken by expect()
+        self.seq = 0
+        self.welcome: dict[str, Any] = {}
+
+    @classmethod
+    async def join(cls, ws_url: str, **hello: Any) -> Player:
+        player = cls(await connect(ws_url))
+        await player.send(type="hello", protocol=1, **hello)
+        player.welcome = await player.expect("welcome")
+        return player
+
+    async def send(self, **message: Any) -> None:
+        await self.ws.send(json.dumps(message))
+
+    async def send_raw(self, raw: str | bytes) -> None:
+        await self.ws.send(raw)
+
+    async def pose(self, x: float, y: float, heading: float, vx: float, vy: float) -> None:
+        self.seq += 1
+        await self.send(
+            type="pose",
+            seq=self.seq,
+            t=0.0,
+            physical={"x": x, "y": y, "heading": heading},
+            virtual={"x": vx, "y": vy, "heading": heading},
+        )
+
+    async def expect(self, kind: str, timeout: float = 5.0) -> dict[str, Any]:
+        """The next message of ``kind`` not yet taken, waiting up to ``timeout``."""
+        for i, msg in enumerate(self.pending):
+            if msg["type"] == kind:
+                return self.pending.pop(i)
+        async with asyncio.timeout(timeout):
+            while True:
+                msg = json.loads(await self.ws.recv())
+                self.received.append(msg)
+                if msg["type"] == kind:
+                    return msg
+                self.pending.append(msg)
+
+    async def poll(self) -> None:
+        """Take whatever has arrived, without waiting."""
+        while True:
+            try:
+                raw = await asyncio.wait_for(self.ws.recv(), 0.001)
+            except TimeoutError:
+                return
+            msg = json.loads(raw)
+            self.received.append(msg)
+            self.pending.append(msg)
+
+    async def close(self) -> None:
+        await self.ws.close()
+
+
+async def seat(base: str, room_id: str, space_id: str, name: str) -> dict[str, Any]:
+    status, body = await ahttp(
+        "POST", f"{base}/v1/rooms/{room_id}/seats", {"name": name, "space_id": space_id}
+    )
+    assert status == 201, body
+    return body  # type: ignore[no-any-return]
+
+
+async def new_space(base: str, width: float, depth: float, name: str = "") -> str:
+    status, body = await ahttp(
+        "POST",
+        f"{base}/v1/spaces",
+        {
+            "name": name or f"{width}x{depth}",
+            "boundary": [[0, 0], [width, 0], [width, depth], [0, depth]],
+        },
+    )
+    assert status == 201, body
+    return str(body["id"])
+
+
+async def new_room(base: str, **config: Any) -> str:
+    status, body = await ahttp("POST", f"{base}/v1/rooms", config)
+    assert status == 201, body
+    return str(body["id"])
