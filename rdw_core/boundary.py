@@ -10,6 +10,7 @@ kernels in :mod:`rdw_core.contact` need.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from functools import lru_cache
 from typing import Any
@@ -21,6 +22,7 @@ from shapely.geometry import MultiPolygon, Polygon
 from rdw_core.params import FloatArray
 
 VERTEX_RULE_DEG = 89.0  # OpenRDW: a corner triggers when less than 89 degrees off heading
+_COS_VERTEX_RULE = math.cos(math.radians(VERTEX_RULE_DEG))
 
 
 class Clearance:
@@ -37,6 +39,7 @@ class Clearance:
     """
 
     __slots__ = (
+        "_edge_rows",
         "buffer",
         "edge_a",
         "edge_d",
@@ -74,6 +77,21 @@ class Clearance:
         self.region = walkable
         self.prepared = walkable
         shapely.prepare(self.prepared)
+        # Plain-float rows for the one-pose check the room server runs on every pose.
+        self._edge_rows = [
+            (
+                float(a[0]),
+                float(a[1]),
+                float(d[0]),
+                float(d[1]),
+                float(n[0]),
+                float(n[1]),
+                float(l2),
+            )
+            for a, d, n, l2 in zip(
+                self.edge_a, self.edge_d, self.edge_n, self.edge_len2, strict=True
+            )
+        ]
 
     def kernel_arrays(self, ndim: int) -> KernelArrays:
         """The geometry as the contact kernel reads it (edges on the last axis)."""
@@ -93,6 +111,29 @@ class Clearance:
         dy = py - u * self.edge_d[:, 1]
         return np.asarray(np.sqrt(dx * dx + dy * dy).min(axis=-1))
 
+    def reset_due_one(self, x: float, y: float, heading: float) -> bool:
+        """:meth:`reset_due` for one pose, in plain Python: numpy's per-call overhead
+        dominates for a single pose and a few dozen edges."""
+        if len(self._edge_rows) > 256:
+            return bool(self.reset_due(np.array([x]), np.array([y]), np.array([heading]))[0])
+        b = self.buffer
+        hx, hy = math.cos(heading), math.sin(heading)
+        cos_limit = _COS_VERTEX_RULE
+        for ax, ay, dx, dy, nx, ny, l2 in self._edge_rows:
+            px, py = x - ax, y - ay
+            dist = px * nx + py * ny
+            if -1e-9 <= dist <= b:  # the walkable side only; beyond the wall is 'outside'
+                u = (px * dx + py * dy) / l2
+                if 0.0 <= u <= 1.0 and hx * nx + hy * ny < 0.0:
+                    return True
+            vx, vy = -px, -py
+            r2 = vx * vx + vy * vy
+            if r2 <= b * b:
+                r = math.sqrt(r2)
+                if r == 0.0 or (vx * hx + vy * hy) / r > cos_limit:
+                    return True
+        return not bool(self.inside(x, y))
+
     def reset_due(self, x: FloatArray, y: FloatArray, heading: FloatArray) -> Any:
         """OpenRDW's trigger rule for ``(N,)`` poses: boolean ``(N,)``.
 
@@ -109,7 +150,7 @@ class Clearance:
         u = (px * self.edge_d[:, 0] + py * self.edge_d[:, 1]) / self.edge_len2
         dist = px * self.edge_n[:, 0] + py * self.edge_n[:, 1]
         toward = hx * self.edge_n[:, 0] + hy * self.edge_n[:, 1] < 0.0
-        edge_hit = (u >= 0.0) & (u <= 1.0) & (np.abs(dist) <= self.buffer) & toward
+        edge_hit = (u >= 0.0) & (u <= 1.0) & (dist >= -1e-9) & (dist <= self.buffer) & toward
         vx = self.vertices[:, 0] - x[..., None]
         vy = self.vertices[:, 1] - y[..., None]
         r = np.hypot(vx, vy)

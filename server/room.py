@@ -350,8 +350,7 @@ class Room:
         lead = 0.15  # s: a round trip on a home connection plus a pose interval
         ahead_x = x + player.phys_velocity[0] * lead
         ahead_y = y + player.phys_velocity[1] * lead
-        due = clearance.reset_due(np.array([x, ahead_x]), np.array([y, ahead_y]), np.array([h, h]))
-        return bool(due.any())
+        return clearance.reset_due_one(x, y, h) or clearance.reset_due_one(ahead_x, ahead_y, h)
 
     def _starts_segment(self, player: Player) -> bool:
         if player.target is None or player.virt_speed < self.config.walking_speed:

@@ -340,7 +340,13 @@ class Service:
     async def _pump(self, live: LiveRoom, conn: Connection) -> None:
         limiter = RateLimiter(self.settings.max_messages_per_second)
         ws = conn.websocket
+        taken = 0
         while not conn.closed:
+            taken += 1
+            if taken % 8 == 0:
+                # A receive with frames already buffered does not yield; without this, one
+                # busy player would hold the loop while everyone else's pings wait.
+                await asyncio.sleep(0)
             try:
                 raw = await _receive_frame(ws)
             except WebSocketDisconnect:

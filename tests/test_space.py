@@ -81,3 +81,20 @@ def test_reset_rule_on_hand_made_poses() -> None:
     heading = np.array([np.pi, 0.0, np.pi, -3 * np.pi / 4, np.pi / 4])
     # toward the left wall; away from it; far from walls; into a corner; into a corner
     assert c.reset_due(x, y, heading).tolist() == [True, False, False, True, True]
+
+
+def test_one_pose_fast_path_matches_the_vectorised_rule() -> None:
+    from tests.spaces import holed, irregular
+
+    rng = np.random.default_rng(11)
+    for space in (holed(), irregular(), PhysicalSpace.rectangle(3, 3)):
+        c = space.clearance(0.4)
+        minx, miny, maxx, maxy = space.walkable.bounds
+        x = rng.uniform(minx - 0.3, maxx + 0.3, 3000)
+        y = rng.uniform(miny - 0.3, maxy + 0.3, 3000)
+        h = rng.uniform(-np.pi, np.pi, 3000)
+        fast = [
+            c.reset_due_one(float(a), float(b), float(t)) for a, b, t in zip(x, y, h, strict=True)
+        ]
+        assert fast == c.reset_due(x, y, h).tolist()
+        assert 0 < sum(fast) < len(fast)
