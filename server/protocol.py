@@ -100,6 +100,9 @@ class ResetDone(_Msg):
 class Ping(_Msg):
     type: Literal["ping"]
     t: _TIME
+    # The client's last measured round trip (s), so the server can trigger resets early
+    # enough for the reset message to arrive in time.
+    rtt: Annotated[float, Field(ge=0.0, le=10.0)] | None = None
 
 
 class Bye(_Msg):

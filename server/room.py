@@ -89,6 +89,8 @@ class Player:
     phys_velocity: tuple[float, float] = (0.0, 0.0)
     virt_speed: float = 0.0
     last_pose_time: float = 0.0
+    pose_interval: float = 1 / 90
+    rtt: float = 0.1
     last_pose_log: float = -math.inf
     target: tuple[float, float] | None = None
     segment: int = 0
@@ -266,7 +268,9 @@ class Room:
             match message:
                 case Pose():
                     return self._on_pose(player, message, now)
-                case Ping(t=t):
+                case Ping(t=t, rtt=rtt):
+                    if rtt is not None:
+                        player.rtt = 0.8 * player.rtt + 0.2 * rtt
                     return [Send((player_id,), {"type": "pong", "t": t, "server_time": now})]
                 case ResetDone(reset_id=rid):
                     return self._on_reset_done(player, rid, now)
@@ -302,6 +306,7 @@ class Room:
         dt = now - player.last_pose_time if player.has_pose else 0.0
         vx, vy, vh = pose.virtual.x, pose.virtual.y, pose.virtual.heading
         if player.has_pose and dt > 1e-3:
+            player.pose_interval = 0.9 * player.pose_interval + 0.1 * min(dt, 0.5)
             a = min(1.0, dt / 0.1)  # smooth over about 0.1 s whatever the pose rate
             ox, oy, _ = player.phys
             pvx = (px - ox) / dt
@@ -347,7 +352,8 @@ class Room:
         """Due now, or within the time a reset message needs to reach the player."""
         clearance = player.table.space.clearance(self.params.buffer)
         x, y, h = player.phys
-        lead = 0.15  # s: a round trip on a home connection plus a pose interval
+        # Half the round trip for the reset to arrive, plus one pose interval of lateness.
+        lead = min(0.5, player.rtt / 2 + player.pose_interval)
         ahead_x = x + player.phys_velocity[0] * lead
         ahead_y = y + player.phys_velocity[1] * lead
         return clearance.reset_due_one(x, y, h) or clearance.reset_due_one(ahead_x, ahead_y, h)

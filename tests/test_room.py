@@ -12,7 +12,7 @@ from rdw_core.skeleton import SkeletonTable
 from rdw_core.space import PhysicalSpace
 from server.decisions import decide_reset, decide_segment
 from server.effects import Close, DecideReset, DecideSegment, Effect, Log, Send
-from server.protocol import Pose, ResetDone, Target, parse_client_message
+from server.protocol import Ping, Pose, ResetDone, Target, parse_client_message
 from server.room import Phase, Room, RoomConfig, RoomError
 
 P = ControllerParams()
@@ -225,3 +225,17 @@ def test_hello_after_hello_is_an_error() -> None:
     hello = parse_client_message('{"type": "hello", "protocol": 1, "seat_token": "x"}')
     h.run(h.room.handle("a", hello, h.now))
     assert h.last("a", "error")["code"] == "invalid_message"
+
+
+def test_reset_triggers_earlier_for_a_player_with_a_slow_connection() -> None:
+    def trigger_x(rtt: float | None) -> float:
+        h = Harness()
+        h.join("a", SMALL)
+        if rtt is not None:
+            for _ in range(30):
+                h.run(h.room.handle("a", Ping(type="ping", t=0.0, rtt=rtt), h.now))
+        walk_into_wall(h)
+        return float(h.last("a", "reset")["position"]["x"])
+
+    fast, slow = trigger_x(0.02), trigger_x(0.6)
+    assert slow < fast - 0.2  # 0.6 s round trip at 1 m/s: due about 0.3 m earlier

@@ -288,3 +288,16 @@ def test_restart_keeps_spaces_and_logs_and_says_rooms_were_interrupted(tmp_path:
         events = http("GET", f"{again.http}/v1/rooms/{ids['room']}/events")[1]
         kinds = [json.loads(line)["kind"] for line in events.strip().splitlines()]
         assert "join" in kinds and "pose" in kinds and "shutdown" in kinds
+
+
+def test_cors_is_configurable(tmp_path: Path) -> None:
+    import urllib.request
+
+    with live_server(tmp_path, cors_origins=("https://game.example",)) as server:
+        req = urllib.request.Request(
+            f"{server.http}/v1/spaces",
+            method="OPTIONS",
+            headers={"Origin": "https://game.example", "Access-Control-Request-Method": "POST"},
+        )
+        with urllib.request.urlopen(req, timeout=5) as r:
+            assert r.headers["access-control-allow-origin"] == "https://game.example"
