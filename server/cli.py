@@ -51,9 +51,47 @@ def _serve(args: argparse.Namespace) -> int:
     return 0
 
 
+def _bots(args: argparse.Namespace) -> int:
+    import json
+
+    from clients.sim_client.load import LoadPlan, format_summary, run_load
+
+    plan = LoadPlan(
+        server=args.server,
+        rooms=args.rooms,
+        players=args.players,
+        rate=args.rate,
+        duration=args.duration,
+        spaces=tuple(args.spaces),
+        method=args.method,
+        procs=args.procs,
+        seed=args.seed,
+    )
+    summary = run_load(plan)
+    print(format_summary(summary))
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump(summary, fh, indent=2)
+    return 0 if summary["failed"] == 0 else 1
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="fairwalk", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
+    bots = sub.add_parser("bots", help="load-test a server on this machine with bot headsets")
+    bots.add_argument("--server", default="http://127.0.0.1:8000")
+    bots.add_argument("--rooms", type=int, default=1)
+    bots.add_argument("--players", type=int, default=3)
+    bots.add_argument("--rate", type=float, default=90.0, help="poses per second per bot")
+    bots.add_argument("--duration", type=float, default=30.0, help="seconds")
+    bots.add_argument(
+        "--spaces", nargs="*", default=[], help="layout JSON files, one per bot in turn"
+    )
+    bots.add_argument("--method", default="bottleneck")
+    bots.add_argument("--procs", type=int, default=1, help="bot processes")
+    bots.add_argument("--seed", type=int, default=0)
+    bots.add_argument("--json", default=None, help="write the summary here")
+    bots.set_defaults(run=_bots)
     serve = sub.add_parser("serve", help="run the room service")
     serve.add_argument("--host", default=None, help="bind address (default 127.0.0.1)")
     serve.add_argument("--port", type=int, default=None, help="port (default 8000)")

@@ -1,0 +1,98 @@
+"""Find the knee: the most players at 90 Hz one server process holds with ping p99 under
+20 ms and no dropped connection (a benchmark, not a test).
+
+The server runs as its own process pinned to core 0; the bots run in this process pinned
+to core 1. Each step runs rooms of 4 bots for 8 s. A step whose bots could not send 95 %
+of the poses they owe is client-bound: this process, not the server, was the limit.
+Run: .venv/bin/python bench/bench_load.py
+"""
+
+from __future__ import annotations
+
+import os
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from clients.sim_client.load import LoadPlan, run_load
+
+ROOT = Path(__file__).resolve().parent.parent
+RATE = 90.0
+DURATION = 8.0
+PER_ROOM = 4
+STEPS = (8, 16, 32, 48, 64, 96, 128, 160, 200)
+
+
+def cpu_seconds(pid: int) -> float:
+    """User + system CPU seconds of a process (Linux /proc; 0 elsewhere)."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return 0.0
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def main() -> None:
+    if hasattr(os, "sched_setaffinity") and (os.cpu_count() or 1) > 1:
+        os.sched_setaffinity(0, {1})
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    with tempfile.TemporaryDirectory() as data:
+        env = {**os.environ, "FAIRWALK_DATA_DIR": data}
+        server = subprocess.Popen(
+            [sys.executable, "-m", "server.cli", "serve", "--port", str(port)],
+            cwd=ROOT,
+            env=env,
+            stdout=subprocess.DEVNULL,
+        )
+        if hasattr(os, "sched_setaffinity") and (os.cpu_count() or 1) > 1:
+            os.sched_setaffinity(server.pid, {0})
+        try:
+            for _ in range(100):
+                try:
+                    socket.create_connection(("127.0.0.1", port), timeout=0.2).close()
+                    break
+                except OSError:
+                    time.sleep(0.1)
+            knee = 0
+            for players in STEPS:
+                plan = LoadPlan(
+                    server=f"http://127.0.0.1:{port}",
+                    rooms=players // PER_ROOM,
+                    players=PER_ROOM,
+                    rate=RATE,
+                    duration=DURATION,
+                )
+                c0, s0, t0 = time.process_time(), cpu_seconds(server.pid), time.monotonic()
+                s = run_load(plan, live=False)
+                wall = time.monotonic() - t0
+                client_cpu = (time.process_time() - c0) / wall
+                server_cpu = (cpu_seconds(server.pid) - s0) / wall
+                owed = players * RATE * DURATION
+                sent = s["poses_sent"] / owed
+                ok = s["ping_ms"]["p99"] < 20.0 and s["dropped"] == 0 and s["failed"] == 0
+                bound = "client-bound" if sent < 0.95 else "at rate"
+                print(
+                    f"{players:4d} players: {s['poses_per_s']:8,.0f} poses/s"
+                    f" ({sent:5.1%} of owed, {bound})"
+                    f"  ping p99 {s['ping_ms']['p99']:6.2f} ms  dropped {s['dropped']}"
+                    f"  resets {s['resets']}  skew p99 {s['reset_skew_ms']['p99']:.2f} ms"
+                    f"  cpu server {server_cpu:4.0%} bots {client_cpu:4.0%}"
+                    f"  {'ok' if ok else 'over'}",
+                    flush=True,
+                )
+                if not ok or sent < 0.95:
+                    break
+                knee = players
+            print(f"knee: {knee} players at {RATE:g} Hz held with ping p99 < 20 ms and no drops")
+        finally:
+            server.terminate()
+            server.wait(15)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,310 @@
+"""A headless bot headset: the reference client of docs/protocol.md.
+
+It joins through the HTTP API, speaks the WebSocket protocol, walks with the simulator's
+user model (:mod:`rdw_core.walker`), applies the gains it receives, turns to the reset
+heading at 90 deg/s when told to reset, reports ``reset_done``, waits for ``resume``,
+streams poses at a fixed rate, keeps a clock offset and round-trip estimate from
+``ping``, and reconnects with its reconnect token after a drop, backing off exponentially.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import json
+import math
+import time
+import urllib.request
+from collections import Counter
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import websockets
+from websockets.asyncio.client import ClientConnection
+
+from rdw_core.space import PhysicalSpace
+from rdw_core.walker import Body, Walker, random_turn_target, turn_toward
+
+RESET_TURN_RATE = math.pi / 2  # 90 deg/s
+RESET_FACING = math.radians(1.0)
+
+
+def http_json(method: str, url: str, body: Any = None, timeout: float = 10.0) -> Any:
+    """A small blocking JSON request (run it in a thread from async code)."""
+    data = None if body is None else json.dumps(body).encode()
+    req = urllib.request.Request(
+        url, data=data, method=method, headers={"Content-Type": "application/json"}
+    )
+    with urllib.request.urlopen(req, timeout=timeout) as r:
+        return json.loads(r.read() or b"null")
+
+
+@dataclass
+class BotStats:
+    poses_sent: int = 0
+    messages_received: int = 0
+    rtts: list[float] = field(default_factory=list)
+    resets: int = 0
+    resumes: int = 0
+    errors: Counter[str] = field(default_factory=Counter)
+    connects: int = 0
+    drops: int = 0
+    reconnects: int = 0
+    failed: bool = False
+    reset_received: dict[int, float] = field(default_factory=dict)  # reset_id -> monotonic
+    segments: list[int] = field(default_factory=list)
+
+
+@dataclass
+class Sample:
+    """One recorded step, for checking a run afterwards."""
+
+    t: float
+    px: float
+    py: float
+    vx: float
+    vy: float
+    reset_id: int | None  # the open reset, if any
+
+
+class Bot:
+    def __init__(
+        self,
+        server: str,
+        room_id: str,
+        space_id: str,
+        *,
+        name: str = "bot",
+        rate: float = 90.0,
+        seed: int = 0,
+        speed: float = 1.0,
+        record: bool = False,
+        reconnect_tries: int = 8,
+    ) -> None:
+        self.server = server.rstrip("/")
+        self.room_id = room_id
+        self.space_id = space_id
+        self.name = name
+        self.rate = rate
+        self.rng = np.random.default_rng(seed)
+        self.walker = Walker(speed=speed)
+        self.record = record
+        self.reconnect_tries = reconnect_tries
+        self.stats = BotStats()
+        self.samples: list[Sample] = []
+        self.player_id = ""
+        self.ws: ClientConnection | None = None
+        self.space: PhysicalSpace | None = None
+        self.body = Body(0, 0, 0, 0, 0, 0)
+        self.target: tuple[float, float] | None = None
+        self.target_mode = "client"
+        self.curvature = 0.0
+        self.translation = 1.0
+        self.reset: dict[str, Any] | None = None
+        self.reset_reported = False
+        self.clock_offset = 0.0
+        self.rtt = 0.1
+        self._seq = 0
+        self._reconnect_token = ""
+        self._ws_url = ""
+        self._stopping = False
+
+    # -- joining -------------------------------------------------------------------------
+
+    async def join(self) -> None:
+        seat = await asyncio.to_thread(
+            http_json,
+            "POST",
+            f"{self.server}/v1/rooms/{self.room_id}/seats",
+            {"name": self.name, "space_id": self.space_id},
+        )
+        self.player_id = seat["player_id"]
+        self._ws_url = seat["ws_url"]
+        await self._connect({"seat_token": seat["seat_token"]})
+
+    async def _connect(self, credentials: dict[str, str]) -> None:
+        ws = await websockets.connect(
+            self._ws_url, open_timeout=5, close_timeout=2, compression=None, max_queue=None
+        )
+        await ws.send(json.dumps({"type": "hello", "protocol": 1, **credentials}))
+        while True:
+            msg = json.loads(await asyncio.wait_for(ws.recv(), 5))
+            if msg["type"] == "welcome":
+                break
+            if msg["type"] == "error":
+                await ws.close()
+                raise ConnectionRefusedError(f"{msg['code']}: {msg['message']}")
+        first = self.space is None
+        self.ws = ws
+        self.stats.connects += 1
+        self._reconnect_token = msg["reconnect_token"]
+        self.target_mode = msg["target_mode"]
+        if first:
+            self.space = PhysicalSpace.from_dict(msg["space"], buffer=msg["params"]["buffer"])
+            self._place(msg["params"]["buffer"])
+
+    def _place(self, buffer: float) -> None:
+        """Start somewhere in the room with clearance, facing a random way."""
+        assert self.space is not None
+        clearance = self.space.clearance(buffer)
+        minx, miny, maxx, maxy = self.space.walkable.bounds
+        for _ in range(10_000):
+            x, y = self.rng.uniform(minx, maxx), self.rng.uniform(miny, maxy)
+            if (
+                clearance.inside(x, y)
+                and clearance.wall_distance(np.array([x]), np.array([y]))[0] > buffer + 0.1
+            ):
+                break
+        h = float(self.rng.uniform(-math.pi, math.pi))
+        self.body = Body(float(x), float(y), h, 0.0, 0.0, h)
+
+    # -- running -------------------------------------------------------------------------
+
+    async def run(self, duration: float) -> BotStats:
+        """Join (if not yet), play for ``duration`` seconds, then say bye."""
+        try:
+            if self.ws is None:
+                await self.join()
+        except (OSError, ConnectionRefusedError, TimeoutError, websockets.WebSocketException):
+            self.stats.failed = True
+            return self.stats
+        deadline = time.monotonic() + duration
+        while time.monotonic() < deadline and not self._stopping:
+            ws = self.ws
+            assert ws is not None
+            tasks = [
+                asyncio.create_task(self._read(ws)),
+                asyncio.create_task(self._play(ws, deadline)),
+                asyncio.create_task(self._ping(ws)),
+            ]
+            _done, pending = await asyncio.wait(tasks, return_when=asyncio.FIRST_COMPLETED)
+            for t in pending:
+                t.cancel()
+            for t in pending:
+                with contextlib.suppress(asyncio.CancelledError, websockets.ConnectionClosed):
+                    await t
+            if time.monotonic() >= deadline or self._stopping:
+                break
+            self.stats.drops += 1
+            if not await self._reconnect(deadline):
+                self.stats.failed = True
+                return self.stats
+        with contextlib.suppress(Exception):
+            if self.ws is not None:
+                await self.ws.send(json.dumps({"type": "bye"}))
+                await self.ws.close()
+        return self.stats
+
+    async def _reconnect(self, deadline: float) -> bool:
+        delay = 0.1
+        for _ in range(self.reconnect_tries):
+            if time.monotonic() >= deadline:
+                return False
+            await asyncio.sleep(delay)
+            try:
+                await self._connect({"reconnect_token": self._reconnect_token})
+                self.stats.reconnects += 1
+                return True
+            except (OSError, ConnectionRefusedError, TimeoutError, websockets.WebSocketException):
+                delay = min(5.0, delay * 2)
+        return False
+
+    async def kill_connection(self) -> None:
+        """Drop the socket without a goodbye, as a crashed headset would."""
+        if self.ws is not None:
+            self.ws.transport.abort()
+
+    def stop(self) -> None:
+        self._stopping = True
+
+    async def _read(self, ws: ClientConnection) -> None:
+        async for raw in ws:
+            self.stats.messages_received += 1
+            self.handle(json.loads(raw))
+
+    def handle(self, msg: dict[str, Any]) -> None:
+        kind = msg["type"]
+        if kind == "gains":
+            self.curvature = float(msg["curvature"])
+            self.translation = float(msg["translation"])
+            self.stats.segments.append(int(msg["segment"]))
+        elif kind == "reset":
+            rid = int(msg["reset_id"])
+            if self.reset is None or self.reset["reset_id"] != rid:
+                self.reset_reported = False
+            self.reset = msg
+            if rid not in self.stats.reset_received:  # a reconnect may deliver it again
+                self.stats.reset_received[rid] = time.monotonic()
+                self.stats.resets += 1
+        elif kind == "resume":
+            if self.reset is not None and msg["reset_id"] == self.reset["reset_id"]:
+                self.reset = None
+            self.stats.resumes += 1
+        elif kind == "target":
+            self.target = (float(msg["x"]), float(msg["y"]))
+        elif kind == "pong":
+            now = time.monotonic()
+            rtt = now - float(msg["t"])
+            self.rtt = 0.8 * self.rtt + 0.2 * rtt
+            self.stats.rtts.append(rtt)
+            self.clock_offset = float(msg["server_time"]) + rtt / 2 - time.time()
+        elif kind == "error":
+            self.stats.errors[msg["code"]] += 1
+
+    async def _ping(self, ws: ClientConnection) -> None:
+        while True:
+            await ws.send(json.dumps({"type": "ping", "t": time.monotonic(), "rtt": self.rtt}))
+            await asyncio.sleep(1.0)
+
+    async def _play(self, ws: ClientConnection, deadline: float) -> None:
+        period = 1.0 / self.rate
+        last = time.monotonic()
+        next_tick = last
+        while time.monotonic() < deadline and not self._stopping:
+            next_tick += period
+            await asyncio.sleep(max(0.0, next_tick - time.monotonic()))
+            now = time.monotonic()
+            dt, last = min(now - last, 0.25), now
+            await self._step(ws, dt, now)
+
+    async def _step(self, ws: ClientConnection, dt: float, now: float) -> None:
+        b = self.body
+        if self.reset is not None:
+            # Frozen in the world: only the physical heading turns, toward the reset heading.
+            goal = float(self.reset["heading"])
+            b.ph = turn_toward(b.ph, goal, RESET_TURN_RATE * dt)
+            if (
+                abs(math.remainder(goal - b.ph, 2 * math.pi)) <= RESET_FACING
+                and not self.reset_reported
+            ):
+                self.reset_reported = True
+                await ws.send(
+                    json.dumps({"type": "reset_done", "reset_id": self.reset["reset_id"]})
+                )
+        else:
+            if self.target is None and self.target_mode == "client":
+                self.target = random_turn_target(self.rng, b.vx, b.vy, b.vh)
+                await ws.send(
+                    json.dumps({"type": "target", "x": self.target[0], "y": self.target[1]})
+                )
+            if self.target is not None and self.walker.step(
+                b, self.target, dt, self.curvature, self.translation
+            ):
+                self.target = None
+        self._seq += 1
+        await ws.send(
+            json.dumps(
+                {
+                    "type": "pose",
+                    "seq": self._seq,
+                    "t": now,
+                    "physical": {"x": b.px, "y": b.py, "heading": b.ph},
+                    "virtual": {"x": b.vx, "y": b.vy, "heading": b.vh},
+                }
+            )
+        )
+        self.stats.poses_sent += 1
+        if self.record:
+            rid = int(self.reset["reset_id"]) if self.reset is not None else None
+            self.samples.append(Sample(now, b.px, b.py, b.vx, b.vy, rid))
