@@ -3,7 +3,10 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: run test lint typecheck unit bench demo clean
+.PHONY: run test browser bench clean
+
+# Browser tests drive Debian's Chromium (Playwright with executable_path: no download).
+SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -14,10 +17,14 @@ $(STAMP): pyproject.toml
 run: $(STAMP)
 	$(BIN)/fairwalk serve
 
-test: $(STAMP)
+browser:
+	@command -v chromium >/dev/null 2>&1 || { $(SUDO) apt-get update -qq && \
+		$(SUDO) DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends chromium; }
+
+test: $(STAMP) browser
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
-	$(BIN)/mypy rdw_core server clients
+	$(BIN)/mypy rdw_core server clients experiments
 	$(BIN)/pytest
 
 bench: $(STAMP)

@@ -49,12 +49,14 @@ class Clearance:
         "prepared",
         "reflex",
         "region",
+        "rule_vertices",
         "vertices",
     )
 
     def __init__(self, walkable: Polygon | MultiPolygon, buffer: float) -> None:
         starts: list[FloatArray] = []
         reflex: list[FloatArray] = []
+        wide: list[FloatArray] = []
         for ring in _rings(walkable):
             pts = np.asarray(ring.coords[:-1], dtype=np.float64)
             nxt = np.roll(pts, -1, axis=0)
@@ -63,6 +65,11 @@ class Clearance:
             d_out = nxt - pts
             turn = d_in[:, 0] * d_out[:, 1] - d_in[:, 1] * d_out[:, 0]
             reflex.append(pts[turn < -1e-12])
+            # Corners where the vertex rule can fire on its own: reflex ones, and convex
+            # ones wider than a right angle (at a right or sharper corner, heading toward
+            # the vertex means heading toward one of its edges, inside that edge's band).
+            straight_on = np.einsum("ij,ij->i", d_in, d_out) > 0
+            wide.append(pts[(turn < -1e-12) | ((turn > 1e-12) & straight_on)])
             starts.append(np.concatenate([pts, nxt], axis=1))
         seg = np.concatenate(starts, axis=0)
         self.buffer = float(buffer)
@@ -74,6 +81,7 @@ class Clearance:
         self.offset_a = self.edge_a + buffer * self.edge_n
         self.vertices = np.ascontiguousarray(self.edge_a)
         self.reflex = np.concatenate(reflex, axis=0) if reflex else np.empty((0, 2))
+        self.rule_vertices = np.concatenate(wide, axis=0) if wide else np.empty((0, 2))
         self.region = walkable
         self.prepared = walkable
         shapely.prepare(self.prepared)

@@ -10,12 +10,14 @@ import secrets
 import time
 from collections.abc import AsyncIterator, Iterator
 from contextlib import asynccontextmanager
+from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import orjson
 from fastapi import Body, Depends, FastAPI, Header, HTTPException, Query, Request, WebSocket
 from fastapi.middleware.cors import CORSMiddleware
-from fastapi.responses import PlainTextResponse, Response, StreamingResponse
+from fastapi.responses import FileResponse, PlainTextResponse, Response, StreamingResponse
+from fastapi.staticfiles import StaticFiles
 from pydantic import BaseModel, Field
 
 from rdw_core.errors import RdwError
@@ -25,6 +27,8 @@ from server.decisions import METHODS
 from server.room import RoomError, params_dict
 from server.service import Service, build_space
 from server.settings import Settings
+
+STATIC = Path(__file__).parent / "static"
 
 
 class RoomIn(BaseModel):
@@ -107,7 +111,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         info = {
             "area": space.area,
             "vertices": len(space.boundary),
-            "obstacles": len(space.obstacles),
+            "obstacle_count": len(space.obstacles),
             "table": {
                 "cells": len(table),
                 "orientations": params.orientations,
@@ -128,6 +132,27 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         )
         return {"id": space_id, "name": space.name, **info}
 
+    @app.post("/v1/spaces/validate")
+    async def validate_space(body: Annotated[dict[str, Any], Body()]) -> dict[str, Any]:
+        """Check a layout and preview its skeleton scores without storing anything."""
+        params = ControllerParams()
+        try:
+            space = build_space(body, params)
+        except RdwError as exc:
+            return {"valid": False, "error": str(exc)}
+        table = await asyncio.to_thread(SkeletonTable.build, space, params)
+        return {
+            "valid": True,
+            "area": space.area,
+            "boundary": space.boundary.tolist(),
+            "obstacles": [o.tolist() for o in space.obstacles],
+            "skeleton": {
+                "positions": table.positions.tolist(),
+                "escapability": _finite(table.escapability.tolist()),
+                "safety": _finite(table.safety.tolist()),
+            },
+        }
+
     @app.get("/v1/spaces")
     async def list_spaces() -> list[dict[str, Any]]:
         return await asyncio.to_thread(service.store.spaces)
@@ -142,8 +167,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         if table is not None:
             out["skeleton"] = {
                 "positions": table.positions.tolist(),
-                "escapability": table.escapability.tolist(),
-                "safety": table.safety.tolist(),
+                "escapability": _finite(table.escapability.tolist()),
+                "safety": _finite(table.safety.tolist()),
             }
         return out
 
@@ -273,6 +298,26 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     @app.websocket("/v1/rooms/{room_id}/ws")
     async def player_socket(websocket: WebSocket, room_id: str) -> None:
         await service.session(websocket, room_id)
+
+    @app.websocket("/v1/rooms/{room_id}/spectate")
+    async def spectator_socket(websocket: WebSocket, room_id: str) -> None:
+        await service.spectate(websocket, room_id)
+
+    # -- pages (plain ES modules, no build step) ----------------------------------------
+
+    app.mount("/static", StaticFiles(directory=STATIC), name="static")
+
+    @app.get("/", include_in_schema=False)
+    async def dashboard() -> FileResponse:
+        return FileResponse(STATIC / "dashboard.html")
+
+    @app.get("/spaces/new", include_in_schema=False)
+    async def editor() -> FileResponse:
+        return FileResponse(STATIC / "editor.html")
+
+    @app.get("/play", include_in_schema=False)
+    async def play() -> FileResponse:
+        return FileResponse(STATIC / "play.html")
 
     return app
 

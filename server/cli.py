@@ -51,6 +51,12 @@ def _serve(args: argparse.Namespace) -> int:
     return 0
 
 
+def _sim(args: argparse.Namespace) -> int:
+    from experiments.cli import run
+
+    return run(args)
+
+
 def _bots(args: argparse.Namespace) -> int:
     import json
 
@@ -92,6 +98,11 @@ def build_parser() -> argparse.ArgumentParser:
     bots.add_argument("--seed", type=int, default=0)
     bots.add_argument("--json", default=None, help="write the summary here")
     bots.set_defaults(run=_bots)
+    from experiments.cli import add_arguments
+
+    sim = sub.add_parser("sim", help="run the paper's experiments in the simulator")
+    add_arguments(sim)
+    sim.set_defaults(run=_sim)
     serve = sub.add_parser("serve", help="run the room service")
     serve.add_argument("--host", default=None, help="bind address (default 127.0.0.1)")
     serve.add_argument("--port", type=int, default=None, help="port (default 8000)")

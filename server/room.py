@@ -104,6 +104,7 @@ class Player:
     reset_done: bool = False
     missed_reset: int | None = None
     used_nonces: set[str] = field(default_factory=set)
+    destination: tuple[float, float] | None = None
 
 
 @dataclass
@@ -148,6 +149,8 @@ class Room:
         self.players: dict[str, Player] = {}
         self.reset: OpenReset | None = None
         self.common_resets = 0
+        # The latest common resets, for spectators: id, cause, start, end, who was missing.
+        self.timeline: list[dict[str, Any]] = []
         self._next_reset = 1
         self._rng = np.random.Generator(np.random.PCG64(np.random.SeedSequence(seed)))
 
@@ -420,6 +423,17 @@ class Room:
         rid = self._next_reset
         self._next_reset += 1
         self.reset = OpenReset(rid, cause.player_id, now)
+        self.timeline.append(
+            {
+                "reset_id": rid,
+                "cause": cause.player_id,
+                "reason": "boundary",
+                "started": now,
+                "resumed": None,
+                "missing": [],
+            }
+        )
+        del self.timeline[:-50]
         cause.resets_triggered += 1
         for p in self.players.values():
             if p.phase is not Phase.RESERVED:
@@ -447,6 +461,7 @@ class Room:
             if player is None:
                 continue
             player.pending_gains = d
+            player.destination = d.destination
             heading = d.reset_heading if d.reset_heading is not None else player.phys[2]
             msg = {
                 "type": "reset",
@@ -482,6 +497,10 @@ class Room:
         self.reset = None
         self.common_resets += 1
         missing = [p.player_id for p in waiting]
+        for entry in self.timeline:
+            if entry["reset_id"] == reset.reset_id:
+                entry["resumed"] = now
+                entry["missing"] = missing
         effects: list[Effect] = [
             Send(
                 tuple(self.players),
@@ -519,6 +538,7 @@ class Room:
             return []  # superseded by a reset or a new target while it was computed
         player.curvature = decision.curvature
         player.translation = decision.translation_gain
+        player.destination = decision.destination
         msg = self._gains_msg(player)
         return [Send((player_id,), msg), Log("gains", player_id, msg)]
 
@@ -619,6 +639,7 @@ class Room:
             "state": "closed" if self.closed else "live",
             "common_resets": self.common_resets,
             "reset_open": self.reset.reset_id if self.reset else None,
+            "timeline": [dict(e) for e in self.timeline],
             "players": [
                 {
                     "player_id": p.player_id,
@@ -631,6 +652,7 @@ class Room:
                     "virtual": list(p.virt),
                     "target": list(p.target) if p.target else None,
                     "gains": {"curvature": p.curvature, "translation": p.translation},
+                    "destination": list(p.destination) if p.destination else None,
                     "virtual_distance": p.virtual_distance,
                     "resets_triggered": p.resets_triggered,
                     "mean_distance_between_resets": (

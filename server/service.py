@@ -271,6 +271,27 @@ class Service:
             live, room.apply_segment_decision(eff.player_id, eff.segment, decision, self.now())
         )
 
+    # -- spectators (the dashboard) -----------------------------------------------------
+
+    async def spectate(self, websocket: WebSocket, room_id: str, interval: float = 0.1) -> None:
+        """A read-only stream of room snapshots, ten a second, until the client leaves."""
+        await websocket.accept()
+        try:
+            while True:
+                live = self.rooms.get(room_id)
+                if live is None:
+                    await websocket.send_text(dumps({"type": "closed", "room_id": room_id}))
+                    await websocket.close(CloseCode.ROOM_CLOSED)
+                    return
+                snapshot = live.room.snapshot()
+                snapshot["type"] = "snapshot"
+                snapshot["server_time"] = self.now()
+                # A spectator that stops reading only stalls its own task, never a room.
+                await asyncio.wait_for(websocket.send_text(dumps(snapshot)), 5.0)
+                await asyncio.sleep(interval)
+        except (WebSocketDisconnect, RuntimeError, TimeoutError, OSError):
+            return
+
     # -- a player's WebSocket session ----------------------------------------------------
 
     async def session(self, websocket: WebSocket, room_id: str) -> None:

@@ -1,0 +1,1 @@
+"""The paper's Sec. 4 experiments as one command: ``fairwalk sim``."""

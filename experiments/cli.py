@@ -1,0 +1,92 @@
+"""``fairwalk sim``: the paper's experiments, or a user's own rooms, side by side."""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+import sys
+import time
+from pathlib import Path
+
+from experiments.configs import Configuration, configurations, load_space
+from experiments.report import summarise, write_csv, write_json, write_markdown, write_plots
+from experiments.sweep import run_sweep
+from rdw_core.sim import METHODS, SimConfig
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--experiment", choices=["A", "B", "C", "D", "all"], default=None)
+    p.add_argument(
+        "--spaces", nargs="+", type=Path, default=None, help="your own room layouts (one per user)"
+    )
+    p.add_argument("--method", default=None, help="with --spaces: one method")
+    p.add_argument("--methods", nargs="+", default=None, choices=METHODS)
+    p.add_argument("--trials", type=int, default=100)
+    p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument(
+        "--distance", type=float, default=400.0, help="virtual metres per user per trial"
+    )
+    p.add_argument("--dt", type=float, default=SimConfig().dt, help="simulation step, seconds")
+    p.add_argument("--out", type=Path, default=Path("out/sim"))
+    p.add_argument("--no-sanity", action="store_true", help="skip the single-user sanity table")
+
+
+def run(args: argparse.Namespace) -> int:
+    command = "fairwalk sim " + " ".join(shlex.quote(a) for a in sys.argv[2:])
+    if args.spaces:
+        try:
+            spaces = tuple(load_space(p) for p in args.spaces)
+        except ValueError as exc:
+            print(f"fairwalk sim: {exc}", file=sys.stderr)
+            return 2
+        configs = [Configuration("custom", "custom", spaces)]
+        methods = [args.method] if args.method else list(args.methods or METHODS)
+    else:
+        configs = configurations(args.experiment or "all")
+        methods = list(args.methods or METHODS)
+    bad = [m for m in methods if m not in METHODS]
+    if bad:
+        print(
+            f"fairwalk sim: unknown method {bad[0]!r}; choose from {', '.join(METHODS)}",
+            file=sys.stderr,
+        )
+        return 2
+    if args.trials < 1:
+        print("fairwalk sim: --trials must be at least 1", file=sys.stderr)
+        return 2
+    sim = SimConfig(distance=args.distance, dt=args.dt)
+    args.out.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    results = run_sweep(
+        configs, methods, trials=args.trials, seed=args.seed, workers=args.workers, sim=sim
+    )
+    sanity = None
+    if not args.spaces and not args.no_sanity:
+        sanity_configs = configurations("sanity")
+        sanity_results = run_sweep(
+            sanity_configs,
+            methods,
+            trials=args.trials,
+            seed=args.seed,
+            workers=args.workers,
+            sim=sim,
+        )
+        sanity = summarise(sanity_configs, methods, sanity_results)
+        write_json(args.out / "sanity.json", sanity)
+    wall = time.perf_counter() - t0
+    summary = summarise(configs, methods, results)
+    summary["command"] = command
+    summary["wall_time"] = wall
+    write_csv(args.out / "trials.csv", results, configs)
+    write_json(args.out / "summary.json", summary)
+    write_markdown(args.out / "report.md", summary, methods, command, wall, sanity)
+    plots = write_plots(args.out, summary, results, methods)
+    size = f"{len(configs)} configurations x {len(methods)} methods x {args.trials} trials"
+    print(f"{size} in {wall:.0f} s")
+    for c in summary["configurations"]:
+        best = min(methods, key=lambda m: c["methods"][m]["median"])
+        med = ", ".join(f"{m} {c['methods'][m]['median']:.0f}" for m in methods)
+        print(f"  {c['name']:<8} median common resets: {med}  (fewest: {best})")
+    print(f"wrote {args.out / 'report.md'}, summary.json, trials.csv and {len(plots)} box plots")
+    return 0

@@ -1,0 +1,66 @@
+"""The experiment configurations of Sec. 4 (A-D), plus the single-user sanity check."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+from rdw_core.errors import InvalidSpaceError
+from rdw_core.space import PhysicalSpace
+
+LAYOUTS = Path(__file__).parent / "layouts"
+
+
+@dataclass(frozen=True)
+class Configuration:
+    name: str
+    experiment: str
+    spaces: tuple[PhysicalSpace, ...]
+
+    @property
+    def users(self) -> int:
+        return len(self.spaces)
+
+
+def load_space(path: Path) -> PhysicalSpace:
+    """A layout file; a bad one raises ValueError naming the file and the problem."""
+    try:
+        data = json.loads(Path(path).read_text())
+    except OSError as exc:
+        raise ValueError(f"{path}: cannot read it ({exc.strerror})") from None
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{path}: not valid JSON ({exc.msg} at line {exc.lineno})") from None
+    try:
+        space = PhysicalSpace.from_dict(data)
+    except InvalidSpaceError as exc:
+        raise ValueError(f"{path}: {exc}") from None
+    if not space.name:
+        space = PhysicalSpace(space.boundary, space.obstacles, name=Path(path).stem)
+    return space
+
+
+def _rect(w: float, d: float) -> PhysicalSpace:
+    return PhysicalSpace.rectangle(w, d, name=f"{w:g} x {d:g} m")
+
+
+def configurations(experiment: str) -> list[Configuration]:
+    """``experiment`` is A, B, C, D, all, or sanity."""
+    out: list[Configuration] = []
+    if experiment in ("A", "all"):
+        out += [Configuration(f"A-{n}", "A", (_rect(5, 5),) * n) for n in (2, 3, 4, 6)]
+    if experiment in ("B", "all"):
+        out += [Configuration(f"B-{n}", "B", (_rect(2.5, 5),) * n) for n in (2, 3, 4, 6)]
+    if experiment in ("C", "all"):
+        for combo in ("c1", "c2", "c3", "c1x2", "c2x2", "c3x2"):
+            spaces = tuple(load_space(LAYOUTS / f"{combo}_{i}.json") for i in (1, 2, 3))
+            out.append(Configuration(combo.upper().replace("X2", " x2"), "C", spaces))
+    if experiment in ("D", "all"):
+        for combo in ("d1", "d2"):
+            spaces = tuple(load_space(LAYOUTS / f"{combo}_{i}.json") for i in (1, 2, 3))
+            out.append(Configuration(combo.upper(), "D", spaces))
+    if experiment == "sanity":
+        out += [Configuration(f"single-{s}", "sanity", (_rect(s, s),)) for s in (5, 10)]
+    if not out:
+        raise ValueError(f"unknown experiment {experiment!r}; use A, B, C, D, all or sanity")
+    return out

@@ -1,0 +1,98 @@
+"""Run configurations x methods x trials over worker processes, deterministically.
+
+Each (configuration, method) pair is one job: all its trials run in lockstep in one
+process. Trial seeds come from ``SeedSequence(seed).spawn`` per configuration and trial,
+shared by every method (common random numbers: every method sees the same paths and
+start poses), so the numbers do not depend on the number of workers.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from experiments.configs import Configuration
+from rdw_core.params import ControllerParams
+from rdw_core.sim import SimConfig, TrialResult, simulate
+
+
+@dataclass(frozen=True)
+class JobResult:
+    configuration: str
+    method: str
+    trials: list[TrialResult]
+    wall_time: float
+
+
+def trial_seeds(seed: int, config_index: int, trials: int) -> list[np.random.SeedSequence]:
+    per_config = np.random.SeedSequence(seed).spawn(config_index + 1)[config_index]
+    return per_config.spawn(trials)
+
+
+def _job(args: tuple[Configuration, int, str, int, int, SimConfig]) -> JobResult:
+    config, index, method, seed, trials, sim = args
+    t0 = time.perf_counter()
+    results = simulate(
+        config.spaces, method, trial_seeds(seed, index, trials), ControllerParams(), sim
+    )
+    return JobResult(config.name, method, results, time.perf_counter() - t0)
+
+
+def run_sweep(
+    configs: Sequence[Configuration],
+    methods: Sequence[str],
+    *,
+    trials: int,
+    seed: int,
+    workers: int,
+    sim: SimConfig | None = None,
+    progress: bool = True,
+) -> list[JobResult]:
+    sim = sim or SimConfig()
+    jobs = [(c, i, m, seed, trials, sim) for i, c in enumerate(configs) for m in methods]
+    # Longest first (more users, the paper's method) so the last worker is not left alone.
+    order = sorted(
+        range(len(jobs)),
+        key=lambda k: -(jobs[k][0].users * (3 if jobs[k][2] == "bottleneck" else 1)),
+    )
+    results: dict[int, JobResult] = {}
+    t0 = time.perf_counter()
+    if workers <= 1:
+        for done, k in enumerate(order, 1):
+            results[k] = _job(jobs[k])
+            _progress(progress, done, len(jobs), t0)
+    else:
+        with multiprocessing.get_context("spawn").Pool(workers) as pool:
+            it = pool.imap_unordered(_indexed, [(k, jobs[k]) for k in order])
+            for done, (k, res) in enumerate(it, 1):
+                results[k] = res
+                _progress(progress, done, len(jobs), t0)
+    if progress:
+        print(file=sys.stderr)
+    return [results[k] for k in range(len(jobs))]
+
+
+def _indexed(item: tuple[int, Any]) -> tuple[int, JobResult]:
+    return item[0], _job(item[1])
+
+
+def _progress(on: bool, done: int, total: int, t0: float) -> None:
+    if not on:
+        return
+    width = 30
+    filled = int(width * done / total)
+    elapsed = time.perf_counter() - t0
+    eta = elapsed / done * (total - done)
+    print(
+        f"\r[{'#' * filled}{'.' * (width - filled)}] {done}/{total} jobs  "
+        f"{elapsed:6.0f} s elapsed, ~{eta:5.0f} s left",
+        end="",
+        file=sys.stderr,
+        flush=True,
+    )

@@ -1,0 +1,88 @@
+import { drawRoom, makeView } from "/static/draw.js";
+import { api } from "/static/protocol.js";
+
+const canvas = document.getElementById("canvas");
+const ctx = canvas.getContext("2d");
+const text = document.getElementById("layout");
+const errorBox = document.getElementById("error");
+const statusBox = document.getElementById("status");
+const EXTENT = [0, 0, 10, 10];
+let layout = { boundary: [[0, 0], [6, 0], [6, 4], [0, 4]], obstacles: [] };
+let preview = null;
+
+function syncText() { text.value = JSON.stringify(layout, null, 1); }
+
+function readText() {
+  try {
+    const parsed = JSON.parse(text.value);
+    layout = { boundary: parsed.boundary || [], obstacles: parsed.obstacles || [] };
+    return true;
+  } catch (err) {
+    errorBox.textContent = `The layout is not valid JSON: ${err.message}`;
+    return false;
+  }
+}
+
+function draw() {
+  ctx.clearRect(0, 0, canvas.width, canvas.height);
+  const view = makeView(canvas, EXTENT, 0.3);
+  ctx.strokeStyle = "#e1e6ec"; ctx.lineWidth = 1;
+  for (let m = 0; m <= 10; m++) {
+    ctx.beginPath(); ctx.moveTo(view.x(m), view.y(0)); ctx.lineTo(view.x(m), view.y(10)); ctx.stroke();
+    ctx.beginPath(); ctx.moveTo(view.x(0), view.y(m)); ctx.lineTo(view.x(10), view.y(m)); ctx.stroke();
+  }
+  if (layout.boundary.length >= 2) {
+    const shown = preview ? { boundary: preview.boundary, obstacles: preview.obstacles } : layout;
+    drawRoom(ctx, view, shown, { skeleton: preview && preview.skeleton, score: document.getElementById("heat").value });
+  }
+  for (const [x, y] of layout.boundary) { ctx.fillStyle = "#274b7a"; ctx.fillRect(view.x(x) - 3, view.y(y) - 3, 6, 6); }
+}
+
+canvas.addEventListener("click", (ev) => {
+  const rect = canvas.getBoundingClientRect();
+  const view = makeView(canvas, EXTENT, 0.3);
+  const [x, y] = view.toWorld(ev.clientX - rect.left, ev.clientY - rect.top).map((v) => Math.round(v * 10) / 10);
+  const mode = document.querySelector("input[name=mode]:checked").value;
+  if (mode === "boundary") layout.boundary.push([x, y]);
+  else {
+    if (!layout._drawing) { layout.obstacles.push([]); layout._drawing = true; }
+    layout.obstacles[layout.obstacles.length - 1].push([x, y]);
+  }
+  preview = null; syncText(); draw();
+});
+document.querySelectorAll("input[name=mode]").forEach((el) => el.addEventListener("change", () => { delete layout._drawing; }));
+document.getElementById("clear").onclick = () => { layout = { boundary: [], obstacles: [] }; preview = null; syncText(); draw(); };
+document.getElementById("heat").onchange = draw;
+text.addEventListener("input", () => { preview = null; if (readText()) { errorBox.textContent = ""; draw(); } });
+
+function body() {
+  const { boundary, obstacles } = layout;
+  return { name: document.getElementById("name").value, boundary, obstacles };
+}
+
+document.getElementById("validate").onclick = async () => {
+  statusBox.textContent = ""; errorBox.textContent = "";
+  if (!readText()) return;
+  const res = await api("POST", "/v1/spaces/validate", body());
+  if (!res.valid) { errorBox.textContent = res.error; preview = null; }
+  else { preview = res; statusBox.textContent = `Valid: ${res.area.toFixed(2)} m² walkable, ${res.skeleton.positions.length} skeleton cells.`; }
+  draw();
+};
+
+document.getElementById("save").onclick = async () => {
+  statusBox.textContent = ""; errorBox.textContent = "";
+  if (!readText()) return;
+  // Ask the server first, so a broken layout shows its message without a failed upload.
+  const check = await api("POST", "/v1/spaces/validate", body());
+  if (!check.valid) { errorBox.textContent = check.error; return; }
+  try {
+    const saved = await api("POST", "/v1/spaces", body());
+    statusBox.textContent = `Saved as ${saved.id} (${saved.area.toFixed(2)} m², table built in ${saved.table.build_ms} ms).`;
+    statusBox.dataset.spaceId = saved.id;
+  } catch (err) {
+    errorBox.textContent = err.message;
+  }
+};
+
+syncText();
+draw();

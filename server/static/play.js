@@ -1,0 +1,147 @@
+// The browser client: desktop mode (keyboard, top-down view) and WebXR mode share the
+// protocol code in protocol.js. State for tests and tools is mirrored on window.fairwalk.
+import { boundsOf, drawAgent, drawRoom, drawTrail, makeView } from "/static/draw.js";
+import { Body, FairWalkClient, angleDiff, api } from "/static/protocol.js";
+
+const $ = (id) => document.getElementById(id);
+const params = new URLSearchParams(location.search);
+for (const key of ["room", "name", "space"]) if (params.get(key)) $(key).value = params.get(key);
+
+const state = (window.fairwalk = { phase: "idle", resets: 0, resumes: 0, player_id: null, errors: [] });
+const keys = new Set();
+const WALK = 1.0; // virtual m/s
+const TURN = Math.PI / 2; // rad/s
+const client = new FairWalkClient();
+let body = null, space = null, reset = null, gains = { curvature: 0, translation: 1 }, trail = [];
+let target = null;
+
+addEventListener("keydown", (ev) => { keys.add(ev.key.toLowerCase()); if (ev.key.startsWith("Arrow")) ev.preventDefault(); });
+addEventListener("keyup", (ev) => keys.delete(ev.key.toLowerCase()));
+const held = (...names) => names.some((n) => keys.has(n));
+
+client.on("gains", (m) => { gains = m; $("gains").textContent = `gains: segment ${m.segment}, curvature ${m.curvature.toFixed(4)} /m, g_t ${m.translation.toFixed(2)}`; });
+client.on("reset", (m) => {
+  reset = m; state.phase = "resetting"; state.resets += 1; state.reset_heading = m.heading;
+  $("reset-text").textContent = "Reset: stop and turn toward the arrow";
+  $("reset-prompt").classList.add("visible");
+});
+client.on("resume", () => { reset = null; state.phase = "walking"; state.resumes += 1; $("reset-prompt").classList.remove("visible"); });
+client.on("target", (m) => { target = [m.x, m.y]; });
+client.on("error", (m) => { state.errors.push(m.code); $("error").textContent = `${m.code}: ${m.message}`; });
+client.on("closed", (m) => { $("status").textContent = `Disconnected (${m.code}).`; state.phase = "closed"; });
+
+async function spaceId() {
+  if ($("space").value) return $("space").value;
+  const w = Number($("width").value), d = Number($("depth").value);
+  const created = await api("POST", "/v1/spaces", { name: `${w} x ${d} m (browser)`, boundary: [[0, 0], [w, 0], [w, d], [0, d]] });
+  return created.id;
+}
+
+async function join(xrSpaceId = null) {
+  $("error").textContent = "";
+  try {
+    const sid = xrSpaceId || (await spaceId());
+    const welcome = await client.join($("room").value, $("name").value, sid);
+    space = welcome.space;
+    const [minx, miny, maxx, maxy] = boundsOf(space.boundary);
+    body = new Body((minx + maxx) / 2, (miny + maxy) / 2, 0);
+    state.player_id = welcome.player_id; state.phase = "walking";
+    $("status").textContent = `Joined room ${welcome.room_id} as ${welcome.player_id}.`;
+    return welcome;
+  } catch (err) {
+    $("error").textContent = err.message;
+    throw err;
+  }
+}
+
+$("join").onclick = async () => { await join(); desktopLoop(); };
+
+function drawArrow(heading) {
+  const c = $("arrow"), ctx = c.getContext("2d");
+  ctx.clearRect(0, 0, 60, 60);
+  const rel = angleDiff(reset.heading, heading); // where to turn, relative to facing (up)
+  ctx.save(); ctx.translate(30, 30); ctx.rotate(-rel);
+  ctx.beginPath(); ctx.moveTo(0, -24); ctx.lineTo(10, -6); ctx.lineTo(-10, -6); ctx.closePath();
+  ctx.fillStyle = "#fff"; ctx.fill(); ctx.fillRect(-3, -6, 6, 26);
+  ctx.restore();
+}
+
+let last = performance.now();
+function desktopLoop() {
+  const now = performance.now();
+  const dt = Math.min((now - last) / 1000, 0.1);
+  last = now;
+  const turn = (held("arrowleft", "a") ? 1 : 0) - (held("arrowright", "d") ? 1 : 0);
+  if (reset) {
+    // Frozen in the game world: only the body turns, toward the reset heading.
+    body.ph += turn * TURN * dt;
+    if (Math.abs(angleDiff(reset.heading, body.ph)) < (5 * Math.PI) / 180 && state.phase === "resetting") {
+      client.send({ type: "reset_done", reset_id: reset.reset_id });
+      state.phase = "waiting";
+      $("reset-text").textContent = "Done: waiting for the other players";
+    }
+    drawArrow(body.ph);
+  } else {
+    body.turn(turn * TURN * dt);
+    if (held("arrowup", "w")) body.walk(WALK * dt, gains.curvature, gains.translation);
+  }
+  client.pose(body.physical(), body.virtual());
+  state.physical = body.physical();
+  trail.push([body.px, body.py]); if (trail.length > 400) trail.shift();
+  const canvas = $("room-view"), ctx = canvas.getContext("2d");
+  ctx.clearRect(0, 0, canvas.width, canvas.height);
+  const view = makeView(canvas, boundsOf(space.boundary));
+  drawRoom(ctx, view, space, { buffer: client.welcome.params.buffer });
+  drawTrail(ctx, view, trail);
+  drawAgent(ctx, view, body.px, body.py, body.ph);
+  if (state.phase !== "closed") requestAnimationFrame(desktopLoop);
+}
+
+// -- WebXR (immersive-vr with a bounded floor). Not exercised by the tests: it needs a headset.
+if (navigator.xr && navigator.xr.isSessionSupported) {
+  navigator.xr.isSessionSupported("immersive-vr").then((ok) => { $("enter-vr").hidden = !ok; }).catch(() => {});
+}
+
+function yaw(q) {
+  // Heading in our frame (counter-clockwise from +x, floor (x, -z)) of a WebXR orientation.
+  const { x, y, z, w } = q;
+  const fx = -2 * (x * z + w * y), fz = -(1 - 2 * (x * x + y * y)); // the view's -z axis
+  return Math.atan2(-fz, fx);
+}
+
+$("enter-vr").onclick = async () => {
+  const session = await navigator.xr.requestSession("immersive-vr", { requiredFeatures: ["bounded-floor"] });
+  const glCanvas = document.createElement("canvas");
+  const gl = glCanvas.getContext("webgl", { xrCompatible: true });
+  session.updateRenderState({ baseLayer: new XRWebGLLayer(session, gl) });
+  const floor = await session.requestReferenceSpace("bounded-floor");
+  const created = await api("POST", "/v1/spaces", { name: `${$("name").value} (WebXR)`, bounds_geometry: floor.boundsGeometry.map((p) => ({ x: p.x, z: p.z })) });
+  await join(created.id);
+  // Redirection as a rig offset: virtual = offset applied to the tracked pose. Each frame
+  // the walked distance is scaled by g_t and the world turns by curvature x distance.
+  let offset = { x: 0, y: 0, angle: 0 }, prev = null;
+  const onFrame = (t, frame) => {
+    session.requestAnimationFrame(onFrame);
+    const pose = frame.getViewerPose(floor);
+    if (!pose) return;
+    const p = pose.transform.position;
+    const phys = { x: p.x, y: -p.z, heading: yaw(pose.transform.orientation) };
+    if (prev && !reset) {
+      const dx = phys.x - prev.x, dy = phys.y - prev.y, dist = Math.hypot(dx, dy);
+      offset.angle -= gains.curvature * dist;
+      const c = Math.cos(offset.angle), s = Math.sin(offset.angle), g = gains.translation;
+      offset.x += (c * dx - s * dy) * g; offset.y += (s * dx + c * dy) * g;
+    }
+    prev = phys;
+    const virt = { x: offset.x, y: offset.y, heading: phys.heading + offset.angle };
+    client.pose(phys, virt);
+    const layer = session.renderState.baseLayer;
+    gl.bindFramebuffer(gl.FRAMEBUFFER, layer.framebuffer);
+    if (reset) gl.clearColor(0.7, 0.3, 0.1, 1); else gl.clearColor(0.1, 0.15, 0.25, 1);
+    gl.clear(gl.COLOR_BUFFER_BIT);
+    if (reset && state.phase === "resetting" && Math.abs(angleDiff(reset.heading, phys.heading)) < 0.09) {
+      client.send({ type: "reset_done", reset_id: reset.reset_id }); state.phase = "waiting";
+    }
+  };
+  session.requestAnimationFrame(onFrame);
+};

@@ -1,0 +1,165 @@
+"""The dashboard, the space editor and the desktop client in a real headless Chromium.
+
+Chromium is Debian's (``make test`` installs it where missing); Playwright drives it
+through ``executable_path``, so nothing downloads a browser. Set FAIRWALK_SCREENSHOTS to
+a folder to keep a screenshot of each page.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import os
+import shutil
+import threading
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+from playwright.sync_api import Browser, Page, sync_playwright
+
+from clients.sim_client.bot import Bot
+from tests.live_server import LiveServer, live_server
+from tests.wsclient import http
+
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+FLAGS = [
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+]
+SHOTS = os.environ.get("FAIRWALK_SCREENSHOTS")
+
+
+@pytest.fixture(scope="module")
+def browser() -> Iterator[Browser]:
+    assert CHROMIUM, "chromium is missing: `make test` installs Debian's chromium"
+    with sync_playwright() as p:
+        b = p.chromium.launch(executable_path=CHROMIUM, args=FLAGS, headless=True)
+        yield b
+        b.close()
+
+
+@pytest.fixture
+def server(tmp_path: Path) -> Iterator[LiveServer]:
+    with live_server(tmp_path) as s:
+        yield s
+
+
+def open_page(browser: Browser, url: str) -> tuple[Page, list[str]]:
+    page = browser.new_page(viewport={"width": 1280, "height": 900})
+    errors: list[str] = []
+    page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
+    page.on("pageerror", lambda e: errors.append(str(e)))
+    page.goto(url)
+    return page, errors
+
+
+def shot(page: Page, name: str) -> None:
+    if SHOTS:
+        Path(SHOTS).mkdir(parents=True, exist_ok=True)
+        page.screenshot(path=str(Path(SHOTS) / f"{name}.png"))
+
+
+def make_space(base: str, w: float, d: float) -> str:
+    status, body = http(
+        "POST",
+        f"{base}/v1/spaces",
+        {"name": f"{w} x {d} m", "boundary": [[0, 0], [w, 0], [w, d], [0, d]]},
+    )
+    assert status == 201, body
+    return str(body["id"])
+
+
+def run_bots(base: str, room: str, spaces: list[str], seconds: float) -> threading.Thread:
+    async def play() -> None:
+        bots = [Bot(base, room, sp, name=f"bot{i}", rate=60, seed=i) for i, sp in enumerate(spaces)]
+        await asyncio.gather(*(b.run(seconds) for b in bots))
+
+    thread = threading.Thread(target=lambda: asyncio.run(play()), daemon=True)
+    thread.start()
+    return thread
+
+
+def test_dashboard_lists_a_room_and_its_reset_count_rises(
+    browser: Browser, server: LiveServer
+) -> None:
+    base = server.http
+    spaces = [make_space(base, 2.2, 2.2), make_space(base, 6, 4)]
+    room = http("POST", f"{base}/v1/rooms", {"max_players": 2})[1]["id"]
+    bots = run_bots(base, room, spaces, 14.0)
+    page, errors = open_page(browser, f"{base}/?room={room}")
+    page.wait_for_selector(f"tr[data-room-id='{room}']", timeout=10_000)
+    page.wait_for_selector(
+        "#panel-" + http("GET", f"{base}/v1/rooms/{room}")[1]["players"][0]["player_id"],
+        timeout=10_000,
+    )
+    first = int(page.inner_text("#reset-count"))
+    page.wait_for_function(
+        f"Number(document.getElementById('reset-count').textContent) > {first}", timeout=12_000
+    )
+    page.select_option("#heat", "escapability")
+    page.wait_for_timeout(500)
+    shot(page, "dashboard")
+    listed = page.inner_text(f"tr[data-room-id='{room}'] td.resets")
+    assert listed.isdigit()
+    bots.join(20)
+    assert errors == []
+
+
+def test_editor_rejects_a_bowtie_with_the_servers_message_and_saves_a_room(
+    browser: Browser, server: LiveServer
+) -> None:
+    page, errors = open_page(browser, f"{server.http}/spaces/new")
+    page.fill("#layout", '{"boundary": [[0, 0], [4, 4], [4, 0], [0, 4]], "obstacles": []}')
+    page.click("#validate")
+    page.wait_for_function("document.getElementById('error').textContent.length > 0")
+    assert "self-intersecting" in page.inner_text("#error")
+    page.click("#save")
+    page.wait_for_function(
+        "document.getElementById('error').textContent.includes('self-intersecting')"
+    )
+    page.fill(
+        "#layout",
+        '{"boundary": [[0, 0], [6, 0], [6, 4], [0, 4]], "obstacles": [[[2, 1], [3, 1], [3, 2], [2, 2]]]}',
+    )
+    page.click("#validate")
+    page.wait_for_function("document.getElementById('status').textContent.startsWith('Valid')")
+    shot(page, "editor")
+    page.click("#save")
+    page.wait_for_function(
+        "document.getElementById('status').textContent.startsWith('Saved as sp_')"
+    )
+    saved = page.get_attribute("#status", "data-space-id")
+    status, body = http("GET", f"{server.http}/v1/spaces/{saved}")
+    assert status == 200 and len(body["obstacles"]) == 1
+    assert errors == []
+
+
+def test_desktop_client_walks_into_a_wall_turns_and_resumes(
+    browser: Browser, server: LiveServer
+) -> None:
+    base = server.http
+    space = make_space(base, 4, 4)
+    room = http("POST", f"{base}/v1/rooms", {"max_players": 2})[1]["id"]
+    page, errors = open_page(browser, f"{base}/play?room={room}&space={space}&name=web")
+    page.click("#join")
+    page.wait_for_function("document.getElementById('status').textContent.startsWith('Joined')")
+    page.keyboard.down("ArrowUp")
+    page.wait_for_selector("#reset-prompt.visible", timeout=10_000)
+    page.keyboard.up("ArrowUp")
+    shot(page, "play")
+    state: dict[str, Any] = page.evaluate("window.fairwalk")
+    assert state["phase"] == "resetting" and state["resets"] == 1
+    page.keyboard.down("ArrowLeft")
+    page.wait_for_function("window.fairwalk.resumes >= 1", timeout=10_000)
+    page.keyboard.up("ArrowLeft")
+    assert not page.is_visible("#reset-prompt")
+    snap = http("GET", f"{base}/v1/rooms/{room}")[1]
+    assert snap["common_resets"] == 1
+    assert page.evaluate("window.fairwalk.errors") == []
+    assert errors == []
