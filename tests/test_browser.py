@@ -8,6 +8,7 @@ a folder to keep a screenshot of each page.
 from __future__ import annotations
 
 import asyncio
+import json
 import os
 import shutil
 import threading
@@ -123,10 +124,11 @@ def test_editor_rejects_a_bowtie_with_the_servers_message_and_saves_a_room(
     page.wait_for_function(
         "document.getElementById('error').textContent.includes('self-intersecting')"
     )
-    page.fill(
-        "#layout",
-        '{"boundary": [[0, 0], [6, 0], [6, 4], [0, 4]], "obstacles": [[[2, 1], [3, 1], [3, 2], [2, 2]]]}',
-    )
+    room = {
+        "boundary": [[0, 0], [6, 0], [6, 4], [0, 4]],
+        "obstacles": [[[2, 1], [3, 1], [3, 2], [2, 2]]],
+    }
+    page.fill("#layout", json.dumps(room))
     page.click("#validate")
     page.wait_for_function("document.getElementById('status').textContent.startsWith('Valid')")
     shot(page, "editor")
