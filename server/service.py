@@ -249,24 +249,25 @@ class Service:
         self.dispatch(live, live.room.disconnect(conn.player_id, self.now()))
         self._log(live, Log("slow_consumer", conn.player_id, {}), self.now())
 
+    async def _off_loop(self, kind: str, fn: Any, *args: Any) -> Any:
+        """Run a controller call on the worker thread, timing it for /metrics."""
+        t0 = time.perf_counter()
+        result = await asyncio.get_running_loop().run_in_executor(self.executor, fn, *args)
+        self.metrics.decision_seconds[kind].observe(time.perf_counter() - t0)
+        return result
+
     async def _decide_reset(self, live: LiveRoom, eff: DecideReset) -> None:
         room = live.room
-        loop = asyncio.get_running_loop()
-        t0 = time.perf_counter()
-        decisions = await loop.run_in_executor(
-            self.executor, decide_reset, room.method, room.controller, eff.users
+        decisions = await self._off_loop(
+            "reset", decide_reset, room.method, room.controller, eff.users
         )
-        self.metrics.decision_seconds["reset"].observe(time.perf_counter() - t0)
         self.dispatch(live, room.apply_reset_decisions(eff.reset_id, decisions, self.now()))
 
     async def _decide_segment(self, live: LiveRoom, eff: DecideSegment) -> None:
         room = live.room
-        loop = asyncio.get_running_loop()
-        t0 = time.perf_counter()
-        decision = await loop.run_in_executor(
-            self.executor, decide_segment, room.method, room.controller, eff.user
+        decision = await self._off_loop(
+            "segment", decide_segment, room.method, room.controller, eff.user
         )
-        self.metrics.decision_seconds["segment"].observe(time.perf_counter() - t0)
         self.dispatch(
             live, room.apply_segment_decision(eff.player_id, eff.segment, decision, self.now())
         )
