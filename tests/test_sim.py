@@ -196,3 +196,13 @@ def test_a_bad_spaces_file_names_the_file_and_the_problem(tmp_path: Path) -> Non
         )
         assert proc.returncode == 2
         assert str(path) in proc.stderr and problem in proc.stderr
+
+
+def test_per_user_speeds_change_who_walks_how_far_in_the_same_time() -> None:
+    spaces = [PhysicalSpace.rectangle(8, 8)] * 2
+    cfg = SimConfig(distance=30.0, speeds=(1.0, 0.5))
+    (r,) = simulate(spaces, "none", np.random.SeedSequence(1).spawn(1), P, cfg)
+    fast, slow = r.virtual_distance
+    assert slow > 30.0 and fast > 1.6 * slow  # the slow one sets the trial's length
+    with pytest.raises(ValueError, match="speeds"):
+        simulate(spaces, "none", np.random.SeedSequence(1).spawn(1), P, SimConfig(speeds=(1.0,)))

@@ -37,6 +37,7 @@ class SimConfig:
     dt: float = 0.04
     distance: float = 400.0  # virtual metres every user must exceed
     speed: float = 1.0
+    speeds: tuple[float, ...] | None = None  # per-user virtual speeds; default: all ``speed``
     turn_rate: float = math.pi / 2
     max_time: float = 7200.0  # simulated seconds before a trial is cut off
 
@@ -75,7 +76,11 @@ class Batch:
         self.geo = SlotGeometry(spaces, params.buffer)
         t, n = len(seeds), len(spaces)
         self.shape = (t, n)
-        self.speed = np.full(n, config.speed)
+        if config.speeds is not None and len(config.speeds) != n:
+            raise ValueError(f"speeds has {len(config.speeds)} entries for {n} users")
+        self.speed = (
+            np.array(config.speeds, dtype=float) if config.speeds else np.full(n, config.speed)
+        )
         self.rngs = [
             [np.random.Generator(np.random.PCG64(s)) for s in seq.spawn(n)] for seq in seeds
         ]
