@@ -32,9 +32,9 @@ TURN, WALK, RESET_TURN, RESET_WAIT = 0, 1, 2, 3
 
 @dataclass(frozen=True, kw_only=True)
 class SimConfig:
-    # 25 steps a second: mean common resets at dt = 0.02 (OpenRDW's rate) and 0.04 agree
+    # 20 steps a second: mean common resets at dt = 0.02 (OpenRDW's rate) and 0.05 agree
     # within 1.5 % for every method (bench/bench_sim.py prints the comparison).
-    dt: float = 0.04
+    dt: float = 0.05
     distance: float = 400.0  # virtual metres every user must exceed
     speed: float = 1.0
     speeds: tuple[float, ...] | None = None  # per-user virtual speeds; default: all ``speed``
