@@ -19,15 +19,19 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from rdw_core.boundary import stack_clearances
+from rdw_core.boundary import Clearance, stack_clearances
 from rdw_core.contact import contact_distance
-from rdw_core.params import ControllerParams
-from rdw_core.reach import reachable_many
+from rdw_core.params import ControllerParams, FloatArray
+from rdw_core.reach import displacement_window, reachable_many
 from rdw_core.skeleton import SkeletonTable
 from rdw_core.space import PhysicalSpace
 
 # Padding for users whose tables are shorter than the longest: never reachable.
 _FAR_CELL = 1e9
+# How many paths per user are traced exactly after the outline bound (of 30 x 21).
+_SHORTLIST = 48
+# How many skeleton cells per user are traced first, best-scoring first.
+_CELL_CHUNK = 16
 
 
 class Role(enum.StrEnum):
@@ -154,23 +158,71 @@ class MultiUserController:
     # -- the pieces ----------------------------------------------------------------------
 
     def _longest_from_positions(self, users: Sequence[UserState]) -> list[_Longest]:
-        """``Pi(u)`` per user: the longest walk over skeleton orientations from where they are."""
+        """``Pi(u)`` per user: the longest walk over skeleton orientations from where they are.
+
+        Rooms with free-standing obstacles are done in two passes, with the same answer as
+        one: contact lengths against the outline alone bound each path from above, so only
+        the ``_SHORTLIST`` paths with the highest bounds are traced against the whole room;
+        when the best of them beats every bound left out it is the maximum (else every path
+        is traced). Ties go to the first path in (heading, curvature) order, as argmax does.
+        """
         p = self.params
-        stack = stack_clearances(tuple(u.space.clearance(p.buffer) for u in users))
+        headings = p.headings
+        n_curv = len(p.curvatures)
         xs = np.array([u.x for u in users])[:, None, None]
         ys = np.array([u.y for u in users])[:, None, None]
-        headings = p.headings
-        lengths = contact_distance(
-            stack, xs, ys, headings[None, :, None], p.curvatures[None, None, :]
-        )
-        flat = lengths.reshape(len(users), -1)
+        full = tuple(u.space.clearance(p.buffer) for u in users)
+        outline = tuple(u.space.outline_clearance(p.buffer) for u in users)
+        bound = contact_distance(
+            stack_clearances(outline), xs, ys, headings[None, :, None], p.curvatures[None, None, :]
+        ).reshape(len(users), -1)
+        flat = bound
+        if any(o is not f for o, f in zip(outline, full, strict=True)):
+            flat = self._trace_shortlist(users, full, bound)
         best = np.argmax(flat, axis=1)
-        j, c = np.divmod(best, lengths.shape[2])
+        j, c = np.divmod(best, n_curv)
         out = []
         for g, u in enumerate(users):
             time = float(flat[g, best[g]]) * p.gain_t_max / u.speed
             out.append(_Longest(time, float(headings[j[g]]), float(p.curvatures[c[g]])))
         return out
+
+    def _trace_shortlist(
+        self, users: Sequence[UserState], full: tuple[Clearance, ...], bound: FloatArray
+    ) -> FloatArray:
+        """Exact contact lengths where they can matter; ``-inf`` where they cannot win.
+
+        Paths are traced in order of falling bound, in chunks that double, until for each
+        user the best traced length beats the highest bound not yet traced.
+        """
+        p = self.params
+        n_curv = len(p.curvatures)
+        total = bound.shape[1]
+        order = np.argsort(-bound, axis=1, kind="stable")
+        xs = np.array([u.x for u in users])
+        ys = np.array([u.y for u in users])
+        flat = np.full(bound.shape, -np.inf)
+        active = np.arange(len(users))
+        lo, size = 0, _SHORTLIST
+        while len(active):
+            hi = min(total, lo + size)
+            pick = order[active, lo:hi]
+            exact = contact_distance(
+                stack_clearances(tuple(full[g] for g in active)),
+                xs[active, None],
+                ys[active, None],
+                p.headings[pick // n_curv],
+                p.curvatures[pick % n_curv],
+            )
+            rows = flat[active]
+            np.put_along_axis(rows, pick, exact, axis=1)
+            flat[active] = rows
+            if hi == total:
+                break
+            left_out = np.take_along_axis(bound[active], order[active, hi : hi + 1], axis=1)[:, 0]
+            active = active[~(rows.max(axis=1) > left_out)]
+            lo, size = hi, 2 * size
+        return flat
 
     def _walk_longest(
         self, user: UserState, lg: _Longest, role: Role, bottleneck_time: float
@@ -200,7 +252,6 @@ class MultiUserController:
         if not todo:
             return {}
         p = self.params
-        stack = stack_clearances(tuple(users[i].space.clearance(p.buffer) for i in todo))
         width = max(len(users[i].table) for i in todo)
         points = np.full((len(todo), width, 2), _FAR_CELL)
         scores = np.full((len(todo), width), -np.inf)
@@ -209,26 +260,58 @@ class MultiUserController:
             points[g, : len(table)] = table.positions
             role = plans[i][1]
             scores[g, : len(table)] = table.escapability if role is Role.ESCAPE else table.safety
-        reach = reachable_many(
-            stack,
-            np.array([(users[i].x, users[i].y) for i in todo]),
-            np.array([plans[i][0] for i in todo]),
-            np.array([users[i].speed for i in todo]),
-            p,
-            points,
-        )
-        picked = np.argmax(np.where(reach.reachable, scores, -np.inf), axis=1)
+        origins = np.array([(users[i].x, users[i].y) for i in todo])
+        budgets = np.array([plans[i][0] for i in todo])
+        speeds = np.array([users[i].speed for i in todo])
+        # Cells outside the displacement window cannot be reached; of the rest, trace the
+        # best-scoring first, in doubling chunks, until each user has a reachable one. The
+        # first reachable cell in (score, index) order is what argmax over all would pick.
+        _, s_min, s_max, _ = displacement_window(budgets[:, None], speeds[:, None], p)
+        dist = np.hypot(points[..., 0] - origins[:, 0:1], points[..., 1] - origins[:, 1:2])
+        viable = (dist >= s_min) & (dist <= s_max) & (dist > 0)
+        order = np.argsort(-np.where(viable, scores, -np.inf), axis=1, kind="stable")
+        n_viable = viable.sum(axis=1)
+        full = tuple(users[i].space.clearance(p.buffer) for i in todo)
+        found: dict[int, tuple[int, float, float, float]] = {}
+        active = np.flatnonzero(n_viable > 0)
+        lo, size = 0, _CELL_CHUNK
+        while len(active):
+            hi = min(width, lo + size)
+            cells = order[active, lo:hi]
+            reach = reachable_many(
+                stack_clearances(tuple(full[k] for k in active)),
+                origins[active],
+                budgets[active],
+                speeds[active],
+                p,
+                np.take_along_axis(points[active], cells[..., None], axis=1),
+            )
+            still = []
+            for row, k in enumerate(active.tolist()):
+                hits = np.flatnonzero(reach.reachable[row])
+                if len(hits):
+                    h = int(hits[0])
+                    found[k] = (
+                        int(cells[row, h]),
+                        float(reach.heading[row, h]),
+                        float(reach.curvature[row, h]),
+                        float(reach.gain[row, h]),
+                    )
+                elif hi < n_viable[k]:
+                    still.append(k)
+            active = np.array(still, dtype=np.intp)
+            lo, size = hi, 2 * size
         out = {}
         for g, i in enumerate(todo):
-            c = int(picked[g])
-            if not reach.reachable[g, c]:
+            if g not in found:
                 continue
+            c, heading, curvature, gain = found[g]
             out[i] = Decision(
                 user_id=users[i].user_id,
                 role=plans[i][1],
-                reset_heading=float(reach.heading[g, c]),
-                curvature=float(reach.curvature[g, c]),
-                translation_gain=float(reach.gain[g, c]),
+                reset_heading=heading,
+                curvature=curvature,
+                translation_gain=gain,
                 walk_time=plans[i][0],
                 destination=(float(points[g, c, 0]), float(points[g, c, 1])),
                 bottleneck_time=math.inf,

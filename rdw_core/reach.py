@@ -66,6 +66,19 @@ def solve_half_angle(ratio: FloatArray, upper: FloatArray | float) -> FloatArray
     return np.asarray(x)
 
 
+def displacement_window(
+    duration: FloatArray, speed: FloatArray, params: ControllerParams
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """``(S_near, S_min, S_max, x_max)`` for time ``duration`` at virtual ``speed``: a point
+    can be reached only at a displacement in ``[S_min, S_max]``. ``x_max`` is the largest
+    half-angle an arc may turn (at most ``pi``, where the chord stops shrinking)."""
+    s_near = speed * duration / params.gain_t_max
+    s_max = speed * duration / params.gain_t_min
+    x_max = np.minimum(s_near / (2.0 * params.min_radius), np.pi)
+    s_min = s_near * np.sinc(x_max / np.pi)
+    return s_near, s_min, s_max, x_max
+
+
 def reachable(
     space: PhysicalSpace,
     origin: Any,
@@ -111,10 +124,7 @@ def reachable_many(
     dy = points[..., 1] - py
     s = np.hypot(dx, dy)
     chord_dir = np.arctan2(dy, dx)
-    s_near = v * t / params.gain_t_max
-    s_max = v * t / params.gain_t_min
-    x_max = np.minimum(s_near / (2.0 * params.min_radius), np.pi)
-    s_min = s_near * np.sinc(x_max / np.pi)
+    s_near, s_min, s_max, x_max = displacement_window(t, v, params)
 
     live = valid & (s > 0)
     straight = live & (s >= s_near) & (s <= s_max)

@@ -32,7 +32,7 @@ class PhysicalSpace:
     leave room for (the default of :class:`~rdw_core.params.ControllerParams`).
     """
 
-    __slots__ = ("_clearances", "_key", "boundary", "name", "obstacles", "walkable")
+    __slots__ = ("_clearances", "_key", "_outlines", "boundary", "name", "obstacles", "walkable")
 
     boundary: FloatArray
     obstacles: tuple[FloatArray, ...]
@@ -79,6 +79,7 @@ class PhysicalSpace:
         self.name = name
         self.walkable = walkable
         self._clearances: dict[float, Clearance] = {}
+        self._outlines: dict[float, Clearance] = {}
         self._key = _content_key(walkable)
         self.clearance(buffer)
 
@@ -96,6 +97,27 @@ class PhysicalSpace:
                 )
             found = Clearance(self.walkable, buffer)
             self._clearances[buffer] = found
+        return found
+
+    def outline_clearance(self, buffer: float) -> Clearance:
+        """The reset geometry of the outline alone (obstacles standing free are left out).
+
+        A path meets its outline no sooner than the whole room, so contact lengths against
+        it are upper bounds: the controller uses them to skip paths that cannot win. For a
+        room without free-standing obstacles this is :meth:`clearance` itself.
+        """
+        found = self._outlines.get(buffer)
+        if found is None:
+            full = self.clearance(buffer)
+            parts = (
+                [self.walkable] if isinstance(self.walkable, Polygon) else list(self.walkable.geoms)
+            )
+            if not any(p.interiors for p in parts):
+                found = full
+            else:
+                shells = [Polygon(p.exterior) for p in parts]
+                found = Clearance(shells[0] if len(shells) == 1 else MultiPolygon(shells), buffer)
+            self._outlines[buffer] = found
         return found
 
     @property

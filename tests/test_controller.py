@@ -132,3 +132,62 @@ def test_segment_start_skeleton_variant_lands_on_its_destination() -> None:
     s = d.walk_time * u.speed / d.translation_gain
     ex, ey = path_points(u.x, u.y, u.heading, d.curvature, np.array([s]))
     assert math.hypot(ex[0] - d.destination[0], ey[0] - d.destination[1]) < 0.01
+
+
+def _random_users(rng: np.random.Generator, tables: list[SkeletonTable], n: int) -> list[UserState]:
+    users = []
+    for i in range(n):
+        t = tables[int(rng.integers(len(tables)))]
+        c = t.space.clearance(P.buffer)
+        minx, miny, maxx, maxy = t.space.walkable.bounds
+        while True:
+            x, y = rng.uniform(minx, maxx), rng.uniform(miny, maxy)
+            if c.inside(x, y):
+                break
+        users.append(
+            UserState(
+                user_id=str(i),
+                table=t,
+                x=float(x),
+                y=float(y),
+                heading=float(rng.uniform(0, 2 * math.pi)),
+                speed=float(rng.uniform(0.6, 1.4)),
+                remaining_distance=float(rng.uniform(0.5, 20)),
+            )
+        )
+    return users
+
+
+def test_shortlisted_pi_and_cells_match_brute_force() -> None:
+    from rdw_core.contact import contact_distance
+    from tests.spaces import holed, irregular
+
+    tables = [SkeletonTable.build(s, P) for s in (holed(), irregular())] + [SMALL]
+    controller = MultiUserController(P)
+    rng = np.random.default_rng(8)
+    for _ in range(40):
+        users = _random_users(rng, tables, int(rng.integers(1, 7)))
+        got = controller._longest_from_positions(users)
+        for u, lg in zip(users, got, strict=True):
+            lengths = contact_distance(
+                u.space.clearance(P.buffer), u.x, u.y, P.headings[:, None], P.curvatures[None, :]
+            )
+            j, c = divmod(int(np.argmax(lengths)), lengths.shape[1])
+            assert lg.time == float(lengths[j, c]) * P.gain_t_max / u.speed
+            assert (lg.heading, lg.curvature) == (P.headings[j], P.curvatures[c])
+        plans = {
+            i: (float(rng.uniform(0.5, 6)), Role.SAFETY if i % 2 else Role.ESCAPE)
+            for i in range(len(users))
+        }
+        cells = controller._best_cells(users, plans)
+        for i, u in enumerate(users):
+            t, role = plans[i]
+            r = reachable(u.space, (u.x, u.y), t, u.speed, P, u.table.positions)
+            score = u.table.escapability if role is Role.ESCAPE else u.table.safety
+            if not r.reachable.any():
+                assert i not in cells
+                continue
+            best = int(np.argmax(np.where(r.reachable, score, -np.inf)))
+            assert cells[i].destination == tuple(u.table.positions[best])
+            assert cells[i].reset_heading == r.heading[best]
+            assert cells[i].translation_gain == r.gain[best]
