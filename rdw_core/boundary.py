@@ -46,7 +46,6 @@ class Clearance:
         "edge_len2",
         "edge_n",
         "offset_a",
-        "prepared",
         "reflex",
         "region",
         "rule_vertices",
@@ -83,8 +82,7 @@ class Clearance:
         self.reflex = np.concatenate(reflex, axis=0) if reflex else np.empty((0, 2))
         self.rule_vertices = np.concatenate(wide, axis=0) if wide else np.empty((0, 2))
         self.region = walkable
-        self.prepared = walkable
-        shapely.prepare(self.prepared)
+        shapely.prepare(self.region)  # many point-in-region queries follow
         # Plain-float rows for the one-pose check the room server runs on every pose.
         self._edge_rows = [
             (
@@ -108,7 +106,7 @@ class Clearance:
 
     def inside(self, x: FloatArray | float, y: FloatArray | float) -> Any:
         """Boolean array: the points lie in the walkable region (boundary included)."""
-        return shapely.intersects_xy(self.prepared, x, y)
+        return shapely.intersects_xy(self.region, x, y)
 
     def wall_distance(self, x: FloatArray, y: FloatArray) -> FloatArray:
         """Distance ``(N,)`` from each point to the nearest wall or obstacle edge."""
