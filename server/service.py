@@ -105,7 +105,7 @@ class Service:
         for live in list(self.rooms.values()):
             self._log(live, Log("shutdown", None, {}), now)
             for conn in list(live.conns.values()):
-                conn.push(dumps(error(ErrorCode.ROOM_CLOSED, "the server is shutting down")))
+                self._send_error(conn, ErrorCode.ROOM_CLOSED, "the server is shutting down")
                 conn.close(CloseCode.GOING_AWAY)
                 closing.append(conn)
             self.store.set_room_state(live.room.room_id, "interrupted", now)
@@ -359,6 +359,11 @@ class Service:
             # handler returns and the server drops the socket.
             await conn.wait_closed()
 
+    def _send_error(self, conn: Connection, code: ErrorCode, message: str) -> None:
+        """An ``error`` straight from the shell (not from a room), counted like the others."""
+        conn.push(dumps(error(code, message)))
+        self.metrics.errors_sent += 1
+
     async def _pump(self, live: LiveRoom, conn: Connection) -> None:
         limiter = RateLimiter(self.settings.max_messages_per_second)
         ws = conn.websocket
@@ -377,26 +382,20 @@ class Service:
                 return
             self.metrics.messages_in += 1
             if len(raw) > self.settings.max_frame:
-                conn.push(
-                    dumps(
-                        error(
-                            ErrorCode.FRAME_TOO_LARGE,
-                            f"frames are limited to {self.settings.max_frame} bytes",
-                        )
-                    )
+                self._send_error(
+                    conn,
+                    ErrorCode.FRAME_TOO_LARGE,
+                    f"frames are limited to {self.settings.max_frame} bytes",
                 )
                 conn.close(CloseCode.TOO_BIG)
                 return
             if not limiter.allow(time.monotonic()):
                 limiter.strikes += 1
                 if limiter.strikes == 1 or limiter.strikes % 50 == 0:
-                    conn.push(
-                        dumps(
-                            error(
-                                ErrorCode.RATE_LIMITED,
-                                f"over {self.settings.max_messages_per_second:g} messages/s",
-                            )
-                        )
+                    self._send_error(
+                        conn,
+                        ErrorCode.RATE_LIMITED,
+                        f"over {self.settings.max_messages_per_second:g} messages/s",
                     )
                 if limiter.strikes > 200:
                     conn.close(CloseCode.RATE_LIMITED)
@@ -405,8 +404,7 @@ class Service:
             try:
                 message = parse_client_message(raw)
             except ProtocolError as exc:
-                conn.push(dumps(error(exc.code, exc.message)))
-                self.metrics.errors_sent += 1
+                self._send_error(conn, exc.code, exc.message)
                 continue
             if live.room.closed:
                 return
@@ -414,10 +412,8 @@ class Service:
                 effects = live.room.handle(conn.player_id, message, self.now())
             except Exception:  # a bug in one message must not take the room down
                 log.exception("room %s failed on a message", live.room.room_id)
-                conn.push(
-                    dumps(
-                        error(ErrorCode.INVALID_MESSAGE, "the server could not apply that message")
-                    )
+                self._send_error(
+                    conn, ErrorCode.INVALID_MESSAGE, "the server could not apply that message"
                 )
                 continue
             self.dispatch(live, effects)

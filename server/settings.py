@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, fields, replace
 from pathlib import Path
 from typing import Any
 
@@ -28,7 +28,6 @@ class Settings:
     ping_timeout: float = 10.0
     tick_interval: float = 0.1
     log_batch_interval: float = 0.05
-    extra: dict[str, Any] = field(default_factory=dict)
 
     @classmethod
     def from_env(cls, env: dict[str, str] | None = None, **overrides: Any) -> Settings:
@@ -36,7 +35,7 @@ class Settings:
         values: dict[str, Any] = {}
         for f in fields(cls):
             key = f"FAIRWALK_{f.name.upper()}"
-            if key in env and f.name != "extra":
+            if key in env:
                 values[f.name] = _convert(f.name, env[key])
         values.update({k: v for k, v in overrides.items() if v is not None})
         if "data_dir" in values:

@@ -218,19 +218,12 @@ class Store:
     def rooms(self) -> list[dict[str, Any]]:
         with self._read() as conn:
             rows = conn.execute("SELECT * FROM rooms ORDER BY created").fetchall()
-        return [
-            {
-                "id": r["id"],
-                **orjson.loads(r["config"]),
-                "state": r["state"],
-                "created": r["created"],
-                "ended": r["ended"],
-            }
-            for r in rows
-        ]
+        return [_room_row(r) for r in rows]
 
     def room(self, room_id: str) -> dict[str, Any] | None:
-        return next((r for r in self.rooms() if r["id"] == room_id), None)
+        with self._read() as conn:
+            r = conn.execute("SELECT * FROM rooms WHERE id = ?", (room_id,)).fetchone()
+        return None if r is None else _room_row(r)
 
     def events(self, room_id: str) -> Iterator[dict[str, Any]]:
         conn = self._read()
@@ -248,3 +241,13 @@ class Store:
                 }
         finally:
             conn.close()
+
+
+def _room_row(r: sqlite3.Row) -> dict[str, Any]:
+    return {
+        "id": r["id"],
+        **orjson.loads(r["config"]),
+        "state": r["state"],
+        "created": r["created"],
+        "ended": r["ended"],
+    }

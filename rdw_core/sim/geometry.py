@@ -82,6 +82,3 @@ class SlotGeometry:
             cos_off = (vx * hx + vy * hy) / np.maximum(r, 1e-12)
             due |= ((r <= b) & (cos_off > _COS_VERTEX)).any(axis=-1)
         return np.asarray(due)
-
-    def wall_distance(self, x: FloatArray, y: FloatArray) -> FloatArray:
-        return np.asarray(self.nearest(x, y)[2].min(axis=-1))
