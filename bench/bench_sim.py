@@ -13,8 +13,8 @@ import time
 
 import numpy as np
 
-from rdw_core.sim import METHODS, SimConfig, simulate
 from rdw_core.space import PhysicalSpace
+from rdw_sim import METHODS, SimConfig, simulate
 
 TRIALS = 100
 USERS = 3

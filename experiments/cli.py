@@ -11,7 +11,7 @@ from pathlib import Path
 from experiments.configs import Configuration, configurations, load_space
 from experiments.report import summarise, write_csv, write_json, write_markdown, write_plots
 from experiments.sweep import run_sweep
-from rdw_core.sim import METHODS, SimConfig
+from rdw_sim import METHODS, SimConfig
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:

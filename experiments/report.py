@@ -70,46 +70,52 @@ def summarise(
     return {"configurations": out}
 
 
-def write_csv(path: Path, results: Sequence[JobResult], configs: Sequence[Configuration]) -> None:
+CSV_HEADER = (
+    "configuration",
+    "experiment",
+    "method",
+    "trial",
+    "common_resets",
+    "resets_triggered",
+    "virtual_distance_mean",
+    "physical_distance_mean",
+    "distance_between_resets",
+    "mean_translation_gain",
+    "injected_rotation_mean",
+    "sim_time",
+    "completed",
+)
+
+
+def trial_rows(results: Sequence[JobResult], configs: Sequence[Configuration]) -> list[list[str]]:
+    """One row of text per trial, as ``trials.csv`` holds it (what reproduction compares)."""
     experiment = {c.name: c.experiment for c in configs}
+    return [
+        [
+            r.configuration,
+            experiment[r.configuration],
+            r.method,
+            str(i),
+            str(t.common_resets),
+            " ".join(map(str, t.resets_triggered)),
+            f"{np.mean(t.virtual_distance):.3f}",
+            f"{np.mean(t.physical_distance):.3f}",
+            f"{t.distance_between_resets:.3f}",
+            f"{np.mean(t.mean_translation_gain):.4f}",
+            f"{np.mean(t.injected_rotation):.3f}",
+            f"{t.sim_time:.2f}",
+            str(int(t.completed)),
+        ]
+        for r in results
+        for i, t in enumerate(r.trials)
+    ]
+
+
+def write_csv(path: Path, results: Sequence[JobResult], configs: Sequence[Configuration]) -> None:
     with path.open("w", newline="") as fh:
         w = csv.writer(fh)
-        w.writerow(
-            [
-                "configuration",
-                "experiment",
-                "method",
-                "trial",
-                "common_resets",
-                "resets_triggered",
-                "virtual_distance_mean",
-                "physical_distance_mean",
-                "distance_between_resets",
-                "mean_translation_gain",
-                "injected_rotation_mean",
-                "sim_time",
-                "completed",
-            ]
-        )
-        for r in results:
-            for i, t in enumerate(r.trials):
-                w.writerow(
-                    [
-                        r.configuration,
-                        experiment[r.configuration],
-                        r.method,
-                        i,
-                        t.common_resets,
-                        " ".join(map(str, t.resets_triggered)),
-                        f"{np.mean(t.virtual_distance):.3f}",
-                        f"{np.mean(t.physical_distance):.3f}",
-                        f"{t.distance_between_resets:.3f}",
-                        f"{np.mean(t.mean_translation_gain):.4f}",
-                        f"{np.mean(t.injected_rotation):.3f}",
-                        f"{t.sim_time:.2f}",
-                        int(t.completed),
-                    ]
-                )
+        w.writerow(CSV_HEADER)
+        w.writerows(trial_rows(results, configs))
 
 
 def write_markdown(

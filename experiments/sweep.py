@@ -19,7 +19,7 @@ import numpy as np
 
 from experiments.configs import Configuration
 from rdw_core.params import ControllerParams
-from rdw_core.sim import SimConfig, TrialResult, simulate
+from rdw_sim import SimConfig, TrialResult, simulate
 
 
 @dataclass(frozen=True)
@@ -53,9 +53,14 @@ def run_sweep(
     workers: int,
     sim: SimConfig | None = None,
     progress: bool = True,
+    first_index: int = 0,
 ) -> list[JobResult]:
+    """Every (configuration, method) job; ``first_index`` is the index of ``configs[0]``
+    in the sweep whose seeds are wanted (trial seeds depend on it)."""
     sim = sim or SimConfig()
-    jobs = [(c, i, m, seed, trials, sim) for i, c in enumerate(configs) for m in methods]
+    jobs = [
+        (c, first_index + i, m, seed, trials, sim) for i, c in enumerate(configs) for m in methods
+    ]
     # Longest first (more users, the paper's method) so the last worker is not left alone.
     order = sorted(
         range(len(jobs)),

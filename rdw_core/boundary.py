@@ -1,32 +1,109 @@
-"""Reset geometry of a room for one buffer distance, as flat arrays.
+"""Reset geometry of a room for one buffer distance, as flat arrays, and the reset rule.
 
 A reset is due when the user is within ``buffer`` of a wall or obstacle edge and heading
-toward it (OpenRDW's trigger rule). The set where that can happen is the union of one
-capsule per edge. Rings are oriented so that the walkable side is on the left of every
-edge; a path from the walkable side enters a capsule through the edge's inner offset
-segment or, at a reflex corner, through the corner's circle. Those pieces are all the
-kernels in :mod:`rdw_core.contact` need.
+toward it, or within ``buffer`` of a corner and less than 89 degrees off it (OpenRDW's
+trigger rule), or outside the walkable region. :func:`reset_due` is that rule, written once
+over arrays; :class:`Clearance` holds one room's arrays, :class:`ClearanceStack` several
+rooms' padded to one shape so one call serves users in different rooms.
+
+The set where the rule can fire is the union of one capsule per edge. Rings are oriented
+so that the walkable side is on the left of every edge; a path from the walkable side
+enters a capsule through the edge's inner offset segment or, at a reflex corner, through
+the corner's circle. Those pieces are all the kernels in :mod:`rdw_core.contact` need.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from functools import lru_cache
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 import shapely
 from shapely.geometry import MultiPolygon, Polygon
 
+from rdw_core.errors import RdwError
 from rdw_core.params import FloatArray
 
+BoolArray = npt.NDArray[np.bool_]
+
 VERTEX_RULE_DEG = 89.0  # OpenRDW: a corner triggers when less than 89 degrees off heading
-_COS_VERTEX_RULE = math.cos(math.radians(VERTEX_RULE_DEG))
+COS_VERTEX_RULE = math.cos(math.radians(VERTEX_RULE_DEG))
+
+# Where padding sits: a unit edge and a corner this far out are never near a user, since
+# valid rooms lie within rdw_core.space.MAX_COORD (1e4 m) of the origin.
+FAR = 1e6
+
+
+@dataclass(frozen=True)
+class KernelArrays:
+    """A room's geometry split into x and y arrays, edges (or corners) on the last axis.
+
+    ``reflex_*`` are the corners where the walkable region is non-convex (their circles
+    bound the capsules' union); ``rule_*`` the corners where the vertex rule can fire on
+    its own (see :func:`rule_vertices`). Padded entries have ``valid`` False.
+    """
+
+    edge_ax: FloatArray
+    edge_ay: FloatArray
+    edge_dx: FloatArray
+    edge_dy: FloatArray
+    edge_nx: FloatArray
+    edge_ny: FloatArray
+    edge_len2: FloatArray
+    reflex_x: FloatArray
+    reflex_y: FloatArray
+    rule_x: FloatArray
+    rule_y: FloatArray
+    valid: BoolArray
+
+    @property
+    def has_reflex(self) -> bool:
+        return bool(self.reflex_x.shape[-1] > 0)
+
+    def expanded(self, ndim: int) -> KernelArrays:
+        """Insert axes after the leading group axis so poses of ``ndim`` dims broadcast."""
+
+        def grow(arr: Any) -> Any:
+            return arr.reshape(arr.shape[:1] + (1,) * (ndim - 1) + arr.shape[1:])
+
+        return KernelArrays(*(grow(getattr(self, f.name)) for f in fields(self)))
+
+
+def reset_due(
+    geo: KernelArrays, buffer: float, x: Any, y: Any, heading: Any, inside: Any
+) -> BoolArray:
+    """OpenRDW's trigger rule: boolean, of the poses' shape.
+
+    ``geo``'s arrays broadcast against ``x[..., None]`` (edges on the last axis);
+    ``inside`` says which poses lie in the walkable region (the caller's one inside test).
+    Due when an edge is within ``buffer`` with the foot of the perpendicular on it and the
+    heading points toward it, or a rule corner is within ``buffer`` and less than 89
+    degrees off the heading, or the pose is outside.
+    """
+    x = np.asarray(x, dtype=np.float64)
+    y = np.asarray(y, dtype=np.float64)
+    hx = np.cos(heading)[..., None]
+    hy = np.sin(heading)[..., None]
+    px = x[..., None] - geo.edge_ax
+    py = y[..., None] - geo.edge_ay
+    u = (px * geo.edge_dx + py * geo.edge_dy) / geo.edge_len2
+    dist = px * geo.edge_nx + py * geo.edge_ny
+    toward = hx * geo.edge_nx + hy * geo.edge_ny < 0.0
+    due = ((u >= 0) & (u <= 1) & (dist >= -1e-9) & (dist <= buffer) & toward).any(axis=-1)
+    if geo.rule_x.shape[-1]:
+        vx = geo.rule_x - x[..., None]
+        vy = geo.rule_y - y[..., None]
+        r = np.sqrt(vx * vx + vy * vy)
+        cos_off = (vx * hx + vy * hy) / np.maximum(r, 1e-12)
+        due |= ((r <= buffer) & (cos_off > COS_VERTEX_RULE)).any(axis=-1)
+    return np.asarray(due | ~np.asarray(inside, dtype=bool))
 
 
 class Clearance:
-    """Edges, offsets and reflex corners of a walkable region for one ``buffer``.
+    """Edges, offsets and corners of a walkable region for one ``buffer``.
 
     Attributes (all float64):
 
@@ -34,12 +111,14 @@ class Clearance:
       ``edge_n`` ``(E, 2)`` unit normals pointing into the walkable side;
     - ``offset_a`` ``(E, 2)``: ``edge_a + buffer * edge_n`` (the inner offset segments
       share ``edge_d``);
-    - ``vertices`` ``(V, 2)`` every ring vertex, ``reflex`` ``(R, 2)`` the vertices where the
-      walkable region is non-convex (only their circles bound the capsules' union).
+    - ``reflex`` ``(R, 2)`` the vertices where the walkable region is non-convex;
+      ``rule_vertices`` ``(W, 2)`` those where the vertex rule can fire on its own.
     """
 
     __slots__ = (
+        "_arrays",
         "_edge_rows",
+        "_rule_rows",
         "buffer",
         "edge_a",
         "edge_d",
@@ -49,26 +128,18 @@ class Clearance:
         "reflex",
         "region",
         "rule_vertices",
-        "vertices",
     )
 
     def __init__(self, walkable: Polygon | MultiPolygon, buffer: float) -> None:
         starts: list[FloatArray] = []
         reflex: list[FloatArray] = []
-        wide: list[FloatArray] = []
         for ring in _rings(walkable):
             pts = np.asarray(ring.coords[:-1], dtype=np.float64)
             nxt = np.roll(pts, -1, axis=0)
             prv = np.roll(pts, 1, axis=0)
-            d_in = pts - prv
-            d_out = nxt - pts
+            d_in, d_out = pts - prv, nxt - pts
             turn = d_in[:, 0] * d_out[:, 1] - d_in[:, 1] * d_out[:, 0]
             reflex.append(pts[turn < -1e-12])
-            # Corners where the vertex rule can fire on its own: reflex ones, and convex
-            # ones wider than a right angle (at a right or sharper corner, heading toward
-            # the vertex means heading toward one of its edges, inside that edge's band).
-            straight_on = np.einsum("ij,ij->i", d_in, d_out) > 0
-            wide.append(pts[(turn < -1e-12) | ((turn > 1e-12) & straight_on)])
             starts.append(np.concatenate([pts, nxt], axis=1))
         seg = np.concatenate(starts, axis=0)
         self.buffer = float(buffer)
@@ -78,31 +149,33 @@ class Clearance:
         length = np.sqrt(self.edge_len2)
         self.edge_n = np.stack([-self.edge_d[:, 1], self.edge_d[:, 0]], axis=1) / length[:, None]
         self.offset_a = self.edge_a + buffer * self.edge_n
-        self.vertices = np.ascontiguousarray(self.edge_a)
         self.reflex = np.concatenate(reflex, axis=0) if reflex else np.empty((0, 2))
-        self.rule_vertices = np.concatenate(wide, axis=0) if wide else np.empty((0, 2))
+        self.rule_vertices = rule_vertices(walkable, buffer)
         self.region = walkable
         shapely.prepare(self.region)  # many point-in-region queries follow
+        self._arrays = _arrays(
+            self.edge_a, self.edge_d, self.edge_n, self.edge_len2, self.reflex,
+            self.rule_vertices, np.ones(len(self.edge_a), dtype=bool),
+        )  # fmt: skip
         # Plain-float rows for the one-pose check the room server runs on every pose.
         self._edge_rows = [
-            (
-                float(a[0]),
-                float(a[1]),
-                float(d[0]),
-                float(d[1]),
-                float(n[0]),
-                float(n[1]),
-                float(l2),
-            )
+            (float(a[0]), float(a[1]), float(d[0]), float(d[1]), float(n[0]), float(n[1]),
+             float(l2))
             for a, d, n, l2 in zip(
                 self.edge_a, self.edge_d, self.edge_n, self.edge_len2, strict=True
             )
-        ]
+        ]  # fmt: skip
+        self._rule_rows = [(float(v[0]), float(v[1])) for v in self.rule_vertices]
+
+    @property
+    def arrays(self) -> KernelArrays:
+        """The geometry as the kernels read it: plain ``(E,)`` arrays."""
+        return self._arrays
 
     def kernel_arrays(self, ndim: int) -> KernelArrays:
         """The geometry as the contact kernel reads it (edges on the last axis)."""
         del ndim  # one space: plain (E,) arrays broadcast against any pose shape
-        return KernelArrays.of(self.edge_a, self.edge_d, self.edge_n, self.edge_len2, self.reflex)
+        return self._arrays
 
     def inside(self, x: FloatArray | float, y: FloatArray | float) -> Any:
         """Boolean array: the points lie in the walkable region (boundary included)."""
@@ -117,53 +190,65 @@ class Clearance:
         dy = py - u * self.edge_d[:, 1]
         return np.asarray(np.sqrt(dx * dx + dy * dy).min(axis=-1))
 
-    def reset_due_one(self, x: float, y: float, heading: float) -> bool:
+    def reset_due(self, x: Any, y: Any, heading: Any) -> BoolArray:
+        """:func:`reset_due` for poses of any shape in this room."""
+        return reset_due(self._arrays, self.buffer, x, y, heading, self.inside(x, y))
+
+    def reset_due_one(self, x: float, y: float, heading: float, inside: bool | None = None) -> bool:
         """:meth:`reset_due` for one pose, in plain Python: numpy's per-call overhead
-        dominates for a single pose and a few dozen edges."""
+        dominates for a single pose and a few dozen edges. ``inside``, when the caller
+        has already tested the point, saves a second test."""
         if len(self._edge_rows) > 256:
             return bool(self.reset_due(np.array([x]), np.array([y]), np.array([heading]))[0])
         b = self.buffer
         hx, hy = math.cos(heading), math.sin(heading)
-        cos_limit = _COS_VERTEX_RULE
         for ax, ay, dx, dy, nx, ny, l2 in self._edge_rows:
             px, py = x - ax, y - ay
             dist = px * nx + py * ny
-            if -1e-9 <= dist <= b:  # the walkable side only; beyond the wall is 'outside'
+            if -1e-9 <= dist <= b and hx * nx + hy * ny < 0.0:
                 u = (px * dx + py * dy) / l2
-                if 0.0 <= u <= 1.0 and hx * nx + hy * ny < 0.0:
+                if 0.0 <= u <= 1.0:
                     return True
-            vx, vy = -px, -py
-            r2 = vx * vx + vy * vy
-            if r2 <= b * b:
-                r = math.sqrt(r2)
-                if r == 0.0 or (vx * hx + vy * hy) / r > cos_limit:
-                    return True
-        return not bool(self.inside(x, y))
+        for rx, ry in self._rule_rows:
+            vx, vy = rx - x, ry - y
+            r = math.sqrt(vx * vx + vy * vy)
+            if r <= b and (vx * hx + vy * hy) / max(r, 1e-12) > COS_VERTEX_RULE:
+                return True
+        return not (bool(self.inside(x, y)) if inside is None else inside)
 
-    def reset_due(self, x: FloatArray, y: FloatArray, heading: FloatArray) -> Any:
-        """OpenRDW's trigger rule for ``(N,)`` poses: boolean ``(N,)``.
 
-        Due when an edge is within ``buffer`` with the foot of the perpendicular on it and
-        the heading points toward it, or a vertex is within ``buffer`` and less than 89
-        degrees off the heading; also when the point has left the walkable region.
-        """
-        x = np.asarray(x, dtype=np.float64)
-        y = np.asarray(y, dtype=np.float64)
-        hx = np.cos(heading)[..., None]
-        hy = np.sin(heading)[..., None]
-        px = x[..., None] - self.edge_a[:, 0]
-        py = y[..., None] - self.edge_a[:, 1]
-        u = (px * self.edge_d[:, 0] + py * self.edge_d[:, 1]) / self.edge_len2
-        dist = px * self.edge_n[:, 0] + py * self.edge_n[:, 1]
-        toward = hx * self.edge_n[:, 0] + hy * self.edge_n[:, 1] < 0.0
-        edge_hit = (u >= 0.0) & (u <= 1.0) & (dist >= -1e-9) & (dist <= self.buffer) & toward
-        vx = self.vertices[:, 0] - x[..., None]
-        vy = self.vertices[:, 1] - y[..., None]
-        r = np.hypot(vx, vy)
-        cos_off = (vx * hx + vy * hy) / np.maximum(r, 1e-12)
-        vertex_hit = (r <= self.buffer) & (cos_off > np.cos(np.radians(VERTEX_RULE_DEG)))
-        due = edge_hit.any(axis=-1) | vertex_hit.any(axis=-1)
-        return due | ~self.inside(x, y)
+def rule_vertices(walkable: Polygon | MultiPolygon, buffer: float) -> FloatArray:
+    """Corners ``(W, 2)`` where the vertex rule can fire when no edge rule does.
+
+    At a convex corner of a right angle or sharper, heading toward the corner from within
+    ``buffer`` of it means heading toward one of its two edges, with the foot of the
+    perpendicular on it: the edge rule fires already. That holds when both edges are at
+    least ``buffer`` long and no other edge comes within ``buffer`` of the corner (so the
+    walkable points near it are those of the corner's own wedge). Every other corner is
+    kept: reflex ones, wider convex ones, and the exceptions; collinear points are not
+    corners.
+    """
+    rings = _rings(walkable)
+    keep: list[FloatArray] = []
+    all_edges = shapely.union_all([shapely.LineString(r.coords) for r in rings])
+    for ring in rings:
+        pts = np.asarray(ring.coords[:-1], dtype=np.float64)
+        nxt = np.roll(pts, -1, axis=0)
+        prv = np.roll(pts, 1, axis=0)
+        d_in, d_out = pts - prv, nxt - pts
+        turn = d_in[:, 0] * d_out[:, 1] - d_in[:, 1] * d_out[:, 0]
+        straight_on = np.einsum("ij,ij->i", d_in, d_out) > 0
+        reflex, convex = turn < -1e-12, turn > 1e-12
+        sharp = convex & ~straight_on
+        short = (np.hypot(*d_in.T) < buffer) | (np.hypot(*d_out.T) < buffer)
+        crowded = np.zeros(len(pts), dtype=bool)
+        for i in np.flatnonzero(sharp & ~short):
+            own = shapely.LineString([prv[i], pts[i], nxt[i]])
+            others = all_edges.difference(own.buffer(1e-9))
+            crowded[i] = bool(shapely.dwithin(others, shapely.Point(pts[i]), buffer))
+        # Collinear points are no corners: the edge rule of the straight wall covers them.
+        keep.append(pts[reflex | (convex & straight_on) | (sharp & (short | crowded))])
+    return np.concatenate(keep, axis=0) if keep else np.empty((0, 2))
 
 
 def _rings(geom: Polygon | MultiPolygon) -> list[Any]:
@@ -175,94 +260,85 @@ def _rings(geom: Polygon | MultiPolygon) -> list[Any]:
     return rings
 
 
-@dataclass(frozen=True)
-class KernelArrays:
-    """Coordinates split into x and y arrays, edges (or corners) on the last axis."""
-
-    edge_ax: FloatArray
-    edge_ay: FloatArray
-    edge_dx: FloatArray
-    edge_dy: FloatArray
-    edge_nx: FloatArray
-    edge_ny: FloatArray
-    edge_len2: FloatArray
-    reflex_x: FloatArray
-    reflex_y: FloatArray
-
-    @property
-    def has_reflex(self) -> bool:
-        return bool(self.reflex_x.shape[-1] > 0)
-
-    @classmethod
-    def of(
-        cls, a: FloatArray, d: FloatArray, n: FloatArray, len2: FloatArray, reflex: FloatArray
-    ) -> KernelArrays:
-        return cls(
-            a[..., 0], a[..., 1], d[..., 0], d[..., 1], n[..., 0], n[..., 1], len2,
-            reflex[..., 0], reflex[..., 1],
-        )  # fmt: skip
-
-    def expanded(self, ndim: int) -> KernelArrays:
-        """Insert axes after the leading group axis so poses of ``ndim`` dims broadcast."""
-
-        def grow(arr: FloatArray) -> FloatArray:
-            return arr.reshape(arr.shape[:1] + (1,) * (ndim - 1) + arr.shape[1:])
-
-        return KernelArrays(*(grow(getattr(self, f)) for f in self.__dataclass_fields__))
-
-
-# Padding for stacked spaces: a unit edge and a corner so far away no path reaches them.
-_FAR = 1e7
+def _arrays(
+    a: FloatArray,
+    d: FloatArray,
+    n: FloatArray,
+    len2: FloatArray,
+    reflex: FloatArray,
+    rule: FloatArray,
+    valid: BoolArray,
+) -> KernelArrays:
+    return KernelArrays(
+        a[..., 0], a[..., 1], d[..., 0], d[..., 1], n[..., 0], n[..., 1], len2,
+        reflex[..., 0], reflex[..., 1], rule[..., 0], rule[..., 1], valid,
+    )  # fmt: skip
 
 
 class ClearanceStack:
-    """Several spaces' clearances padded to one shape, for one kernel call over all users.
+    """Several rooms' clearances padded to one shape, for one kernel call over all users.
 
-    Poses passed with a stack carry the space index on their leading axis.
+    Padding is a unit edge and corners at :data:`FAR`, marked invalid, so min-based
+    kernels never see it. ``arrays`` is ``(G, E)``: with poses of shape ``(..., G)`` (a
+    user per room on the last axis, as the simulator keeps them) it broadcasts as is;
+    :meth:`kernel_arrays` expands it for poses with the room index on the first axis.
     """
 
-    __slots__ = ("_arrays", "buffer", "members")
+    __slots__ = ("arrays", "buffer", "members")
 
     def __init__(self, members: tuple[Clearance, ...]) -> None:
         if not members:
-            raise ValueError("a clearance stack needs at least one space")
-        buffers = {m.buffer for m in members}
-        if len(buffers) != 1:
-            raise ValueError("every space in a stack must use the same buffer")
+            raise RdwError("a clearance stack needs at least one space")
+        if len({m.buffer for m in members}) != 1:
+            raise RdwError("every space in a stack must use the same buffer")
         self.buffer = members[0].buffer
         self.members = members
+        g = len(members)
         e = max(len(m.edge_a) for m in members)
         r = max(len(m.reflex) for m in members)
-        g = len(members)
-        a = np.full((g, e, 2), _FAR)
+        w = max(len(m.rule_vertices) for m in members)
+        a = np.full((g, e, 2), FAR)
         d = np.zeros((g, e, 2))
         d[..., 0] = 1.0
         nrm = np.zeros((g, e, 2))
         nrm[..., 1] = 1.0
         len2 = np.ones((g, e))
-        reflex = np.full((g, r, 2), _FAR)
+        reflex = np.full((g, r, 2), FAR)
+        rule = np.full((g, w, 2), FAR)
+        valid = np.zeros((g, e), dtype=bool)
         for i, m in enumerate(members):
-            ne, nr = len(m.edge_a), len(m.reflex)
+            ne = len(m.edge_a)
             a[i, :ne], d[i, :ne], nrm[i, :ne], len2[i, :ne] = (
-                m.edge_a,
-                m.edge_d,
-                m.edge_n,
-                m.edge_len2,
-            )
-            reflex[i, :nr] = m.reflex
-        self._arrays = KernelArrays.of(a, d, nrm, len2, reflex)
+                m.edge_a, m.edge_d, m.edge_n, m.edge_len2,
+            )  # fmt: skip
+            reflex[i, : len(m.reflex)] = m.reflex
+            rule[i, : len(m.rule_vertices)] = m.rule_vertices
+            valid[i, :ne] = True
+        self.arrays = _arrays(a, d, nrm, len2, reflex, rule, valid)
 
     def kernel_arrays(self, ndim: int) -> KernelArrays:
-        return self._arrays.expanded(max(ndim, 1))
+        return self.arrays.expanded(max(ndim, 1))
 
     def inside(self, x: FloatArray, y: FloatArray) -> Any:
+        """Inside test for poses with the room index on their first axis."""
         x = np.asarray(x, dtype=np.float64)
         y = np.asarray(y, dtype=np.float64)
         shape = np.broadcast_shapes(x.shape, y.shape)
         xb, yb = np.broadcast_to(x, shape), np.broadcast_to(y, shape)
         if shape[0] != len(self.members):
-            raise ValueError("poses for a stack need the space index on their first axis")
+            raise RdwError("poses for a stack need the space index on their first axis")
         return np.stack([m.inside(xb[i], yb[i]) for i, m in enumerate(self.members)])
+
+    def inside_slots(self, x: FloatArray, y: FloatArray) -> BoolArray:
+        """Inside test for poses ``(..., G)`` with the room index on their last axis."""
+        out = np.empty(np.shape(x), dtype=bool)
+        for j, m in enumerate(self.members):
+            out[..., j] = m.inside(x[..., j], y[..., j])
+        return out
+
+    def reset_due_slots(self, x: FloatArray, y: FloatArray, heading: FloatArray) -> BoolArray:
+        """:func:`reset_due` for poses ``(..., G)``, the room index on their last axis."""
+        return reset_due(self.arrays, self.buffer, x, y, heading, self.inside_slots(x, y))
 
 
 @lru_cache(maxsize=64)

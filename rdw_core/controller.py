@@ -19,15 +19,13 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from rdw_core.boundary import Clearance, stack_clearances
+from rdw_core.boundary import FAR, Clearance, stack_clearances
 from rdw_core.contact import contact_distance
 from rdw_core.params import ControllerParams, FloatArray
 from rdw_core.reach import displacement_window, reachable_many
 from rdw_core.skeleton import SkeletonTable
 from rdw_core.space import PhysicalSpace
 
-# Padding for users whose tables are shorter than the longest: never reachable.
-_FAR_CELL = 1e9
 # How many paths per user are traced exactly after the outline bound (of 30 x 21).
 _SHORTLIST = 48
 # How many skeleton cells per user are traced first, best-scoring first.
@@ -253,11 +251,14 @@ class MultiUserController:
             return {}
         p = self.params
         width = max(len(users[i].table) for i in todo)
-        points = np.full((len(todo), width, 2), _FAR_CELL)
+        # Tables shorter than the longest are padded with cells that are never viable.
+        points = np.full((len(todo), width, 2), FAR)
         scores = np.full((len(todo), width), -np.inf)
+        real = np.zeros((len(todo), width), dtype=bool)
         for g, i in enumerate(todo):
             table = users[i].table
             points[g, : len(table)] = table.positions
+            real[g, : len(table)] = True
             role = plans[i][1]
             scores[g, : len(table)] = table.escapability if role is Role.ESCAPE else table.safety
         origins = np.array([(users[i].x, users[i].y) for i in todo])
@@ -268,7 +269,7 @@ class MultiUserController:
         # first reachable cell in (score, index) order is what argmax over all would pick.
         _, s_min, s_max, _ = displacement_window(budgets[:, None], speeds[:, None], p)
         dist = np.hypot(points[..., 0] - origins[:, 0:1], points[..., 1] - origins[:, 1:2])
-        viable = (dist >= s_min) & (dist <= s_max) & (dist > 0)
+        viable = real & (dist >= s_min) & (dist <= s_max) & (dist > 0)
         order = np.argsort(-np.where(viable, scores, -np.inf), axis=1, kind="stable")
         n_viable = viable.sum(axis=1)
         full = tuple(users[i].space.clearance(p.buffer) for i in todo)

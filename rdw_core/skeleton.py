@@ -13,15 +13,14 @@ import struct
 from dataclasses import dataclass
 
 import numpy as np
-import numpy.typing as npt
 
-from rdw_core.errors import RdwError
+from rdw_core.errors import TableMismatchError
 from rdw_core.params import ControllerParams, FloatArray
 from rdw_core.space import PhysicalSpace
 from rdw_core.timespan import candidate_lengths
 
 _MAGIC = b"FWSK"
-_VERSION = 1
+_VERSION = 2  # 2: the unused best_candidate array left out
 _HEADER = struct.Struct("<4sHII32s")
 
 
@@ -49,7 +48,6 @@ class SkeletonTable:
     - ``positions`` ``(P, 2)`` cell centres;
     - ``headings`` ``(lambda,)`` skeleton orientations;
     - ``t_max`` ``(P, lambda)`` longest walk time at 1 m/s;
-    - ``best_candidate`` ``(P, lambda)`` index into ``params.curvatures`` giving it;
     - ``escapability`` ``(P,)`` ``L = max_theta T_max``; ``safety`` ``(P,)`` ``H``, the
       harmonic mean over orientations; ``best_heading`` ``(P,)`` the orientation giving ``L``.
     """
@@ -58,7 +56,6 @@ class SkeletonTable:
     params: ControllerParams
     positions: FloatArray
     t_max: FloatArray
-    best_candidate: npt.NDArray[np.int16]
     key: str
 
     @classmethod
@@ -71,16 +68,8 @@ class SkeletonTable:
         poses[:, 1] = np.repeat(positions[:, 1], m)
         poses[:, 2] = np.tile(headings, n)
         lengths = candidate_lengths(space, poses, params)
-        best = np.argmax(lengths, axis=1)
-        t_max = lengths[np.arange(len(lengths)), best] * params.gain_t_max
-        return cls(
-            space,
-            params,
-            positions,
-            t_max.reshape(n, m),
-            best.reshape(n, m).astype(np.int16),
-            table_key(space, params),
-        )
+        t_max = lengths.max(axis=1) * params.gain_t_max
+        return cls(space, params, positions, t_max.reshape(n, m), table_key(space, params))
 
     @property
     def headings(self) -> FloatArray:
@@ -117,7 +106,6 @@ class SkeletonTable:
                 header,
                 np.ascontiguousarray(self.positions, dtype="<f8").tobytes(),
                 np.ascontiguousarray(self.t_max, dtype="<f8").tobytes(),
-                np.ascontiguousarray(self.best_candidate, dtype="<i2").tobytes(),
             ]
         )
 
@@ -127,23 +115,21 @@ class SkeletonTable:
     ) -> SkeletonTable:
         """Load a table written by :meth:`to_bytes`; the key must match space and params."""
         if len(data) < _HEADER.size:
-            raise RdwError("skeleton table bytes are truncated")
+            raise TableMismatchError("skeleton table bytes are truncated")
         magic, version, n, m, raw_key = _HEADER.unpack_from(data)
         if magic != _MAGIC or version != _VERSION:
-            raise RdwError("not a skeleton table of this version")
+            raise TableMismatchError("not a skeleton table of this version")
         key = raw_key.decode()
         if key != table_key(space, params):
-            raise RdwError("skeleton table was built for another space or parameters")
-        expected = _HEADER.size + n * 16 + n * m * 8 + n * m * 2
+            raise TableMismatchError("skeleton table was built for another space or parameters")
+        expected = _HEADER.size + n * 16 + n * m * 8
         if len(data) != expected:
-            raise RdwError("skeleton table bytes have the wrong length")
+            raise TableMismatchError("skeleton table bytes have the wrong length")
         off = _HEADER.size
         positions = np.frombuffer(data, "<f8", n * 2, off).reshape(n, 2).astype(np.float64)
         off += n * 16
         t_max = np.frombuffer(data, "<f8", n * m, off).reshape(n, m).astype(np.float64)
-        off += n * m * 8
-        best = np.frombuffer(data, "<i2", n * m, off).reshape(n, m).astype(np.int16)
-        return cls(space, params, positions, t_max, best, key)
+        return cls(space, params, positions, t_max, key)
 
 
 def skeleton_positions(space: PhysicalSpace, params: ControllerParams) -> FloatArray:

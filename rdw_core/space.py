@@ -17,6 +17,8 @@ from rdw_core.errors import InvalidSpaceError
 from rdw_core.params import FloatArray
 
 MAX_EXTENT_M = 100.0
+# Rooms are described near their own origin; the protocol bounds pose coordinates the same.
+MAX_COORD = 1e4
 MAX_VERTICES = 10_000
 DEFAULT_BUFFER = 0.4
 
@@ -183,8 +185,8 @@ def _ring(raw: PointsLike, what: str) -> FloatArray:
     pts = pts[keep]
     if len(pts) < 3:
         raise InvalidSpaceError(f"{what} has {len(pts)} distinct vertices; at least 3 are needed")
-    if np.abs(pts).max() > 1e6:
-        raise InvalidSpaceError(f"{what} has a coordinate beyond 1e6 m")
+    if np.abs(pts).max() > MAX_COORD:
+        raise InvalidSpaceError(f"{what} has a coordinate beyond {MAX_COORD:g} m of the origin")
     if shapely.MultiPoint(pts).convex_hull.area <= 1e-9:
         raise InvalidSpaceError(f"{what} has zero area")
     if not LinearRing(pts).is_simple:

@@ -8,6 +8,7 @@ import numpy as np
 import numpy.typing as npt
 
 from rdw_core.contact import contact_distance
+from rdw_core.errors import InvalidInputError
 from rdw_core.params import ControllerParams, FloatArray
 from rdw_core.space import PhysicalSpace
 
@@ -23,7 +24,7 @@ def as_poses(poses: Any) -> FloatArray:
     if arr.ndim == 1:
         arr = arr[None, :]
     if arr.ndim != 2 or arr.shape[1] != 3:
-        raise ValueError(f"poses must have shape (N, 3), got {arr.shape}")
+        raise InvalidInputError(f"poses must have shape (N, 3), got {arr.shape}")
     return arr
 
 
@@ -53,7 +54,7 @@ def candidate_walk_times(
     lengths = candidate_lengths(space, poses, params)
     v = np.broadcast_to(np.asarray(speed, dtype=np.float64), (len(lengths),))
     if not (np.isfinite(v).all() and (v > 0).all()):
-        raise ValueError("speed must be finite and positive")
+        raise InvalidInputError("speed must be finite and positive")
     return np.asarray(lengths * (params.gain_t_max / v)[:, None])
 
 

@@ -14,11 +14,14 @@ import pytest
 from experiments.configs import Configuration
 from experiments.sweep import run_sweep
 from rdw_core.params import ControllerParams
-from rdw_core.sim import METHODS, SimConfig, simulate
-from rdw_core.sim.engine import RESET_TURN, RESET_WAIT, Batch
-from rdw_core.sim.geometry import SlotGeometry
-from rdw_core.sim.methods import S2C, ThomasAPF, make_method, r2g
 from rdw_core.space import PhysicalSpace
+from rdw_sim import METHODS, SimConfig, simulate
+from rdw_sim.batch import RESET_TURN, RESET_WAIT, Batch
+from rdw_sim.geometry import SlotGeometry
+from rdw_sim.methods import SteeringMethod, make_method
+from rdw_sim.methods.apf import ThomasAPF
+from rdw_sim.methods.forces import reset_to_gradient
+from rdw_sim.methods.steer_to import S2C
 from tests.spaces import disc, holed, irregular, l_shape
 
 P = ControllerParams()
@@ -44,10 +47,10 @@ def test_slot_rule_matches_the_room_rule() -> None:
         y = rng.uniform(miny, maxy, (20000, 1))
         h = rng.uniform(-np.pi, np.pi, (20000, 1))
         c = space.clearance(P.buffer)
-        inside = c.inside(x[:, 0], y[:, 0])
         want = c.reset_due(x[:, 0], y[:, 0], h[:, 0])
         got = geo.reset_due(x, y, h)[:, 0]
-        np.testing.assert_array_equal(got[inside], want[inside])
+        np.testing.assert_array_equal(got, want)
+        assert got[~c.inside(x[:, 0], y[:, 0])].all()  # outside the room is always due
 
 
 def test_trigger_rule_on_hand_made_poses() -> None:
@@ -103,6 +106,7 @@ def test_gains_stay_inside_the_limits_and_users_inside_their_rooms(method: str) 
 def test_per_step_steering_is_bounded() -> None:
     for name in ("s2c", "s2o", "zigzag", "thomas-apf", "messinger-apf", "dapf"):
         m = make_method(name)
+        assert isinstance(m, SteeringMethod)
         b = _batch(1.0, 1.0, 0.3)
         m.setup(b)
         for _ in range(50):
@@ -130,21 +134,34 @@ def test_s2c_steers_toward_the_centre() -> None:
 @pytest.mark.parametrize("name", ["thomas-apf", "messinger-apf", "dapf"])
 def test_apf_pushes_a_user_walking_along_a_wall_away_from_it(name: str) -> None:
     m = make_method(name)
+    assert isinstance(m, ThomasAPF)
     b = _batch(1.0, 0.6, 0.0)  # along the bottom wall (y = 0), heading +x
     m.setup(b)
     steer = np.zeros(1)
     for _ in range(30):
         steer, _ = m.steer(b, 0.02)
     assert steer[0] > 0  # turns left, away from y = 0
-    assert isinstance(m, ThomasAPF)
     heading = m.reset_headings(b, np.array([0]))[0, 0]
     assert math.sin(heading) > 0.5
 
 
 def test_r2g_faces_away_from_the_nearest_wall() -> None:
     b = _batch(4.6, 2.0, 0.0)  # at the right wall, facing it
-    h = r2g(b, np.array([0]))[0, 0]
+    h = reset_to_gradient(b, np.array([0]))[0, 0]
     assert math.cos(h) < -0.7
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_a_trial_depends_on_its_seed_alone(method: str) -> None:
+    # DAPF once told a reset from a step by the shape of the poses, so a batch of one
+    # trial (where every reset is all of the batch) walked other paths than in a sweep.
+    spaces = (SQUARE, PhysicalSpace.rectangle(3, 3))
+    seeds = np.random.SeedSequence(4).spawn(3)
+    config = SimConfig(distance=15.0)
+    alone = simulate(spaces, method, seeds[:1], P, config)
+    together = simulate(spaces, method, seeds, P, config)
+    assert alone[0] == together[0]
+    assert simulate(spaces, method, seeds[:1], P, config) == alone  # seeds are not used up
 
 
 def test_same_seed_same_numbers_whatever_the_workers() -> None:

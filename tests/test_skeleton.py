@@ -52,7 +52,6 @@ def test_bytes_round_trip_and_key_check() -> None:
     again = SkeletonTable.from_bytes(table.to_bytes(), space, P)
     np.testing.assert_array_equal(again.t_max, table.t_max)
     np.testing.assert_array_equal(again.positions, table.positions)
-    np.testing.assert_array_equal(again.best_candidate, table.best_candidate)
     assert again.key == table.key
     with pytest.raises(RdwError, match="another space or parameters"):
         SkeletonTable.from_bytes(table.to_bytes(), space, ControllerParams(delta=0.25))

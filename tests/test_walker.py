@@ -1,3 +1,5 @@
+"""The path model shared by the simulator and the bot headsets."""
+
 from __future__ import annotations
 
 import math
@@ -5,11 +7,13 @@ import math
 import numpy as np
 import pytest
 
-from rdw_core.walker import Body, Walker, random_turn_target, turn_toward
+from rdw_core.space import PhysicalSpace
+from rdw_sim.seeding import children, np_random
+from rdw_sim.walker import Walker, move_on_arc, random_start, random_turn_target, turn_toward
 
 
 def test_random_turn_targets_follow_the_path_model() -> None:
-    rng = np.random.default_rng(0)
+    rng = np_random(0)
     d, turns = [], []
     for _ in range(4000):
         tx, ty = random_turn_target(rng, 1.0, 2.0, 0.5)
@@ -20,30 +24,38 @@ def test_random_turn_targets_follow_the_path_model() -> None:
     assert np.mean(np.abs(turns)) == pytest.approx(math.pi / 2, abs=0.05)
 
 
-def test_straight_virtual_walk_bends_the_physical_path() -> None:
-    body = Body(0, 0, 0, 0, 0, 0)
+def test_an_arc_bends_the_physical_path() -> None:
+    x, y, h = np.zeros(1), np.zeros(1), np.zeros(1)
     for _ in range(100):
-        body.walk(0.01, 1 / 7.5, 1.0)
-    assert (body.vx, body.vy, body.vh) == pytest.approx((1.0, 0.0, 0.0))
+        x, y, h = move_on_arc(x, y, h, np.full(1, 0.01), np.full(1, 1 / 7.5))
     phi = 1.0 / 7.5
-    assert (body.px, body.py) == pytest.approx((7.5 * math.sin(phi), 7.5 * (1 - math.cos(phi))))
-    assert body.ph == pytest.approx(phi)
+    assert (x[0], y[0]) == pytest.approx((7.5 * math.sin(phi), 7.5 * (1 - math.cos(phi))))
+    assert h[0] == pytest.approx(phi)
 
 
-def test_translation_gain_shortens_the_physical_walk() -> None:
-    body = Body(0, 0, 0, 0, 0, 0)
-    body.walk(1.26, 0.0, 1.26)
-    assert body.px == pytest.approx(1.0) and body.vx == pytest.approx(1.26)
-
-
-def test_walker_turns_first_then_walks_at_speed() -> None:
-    body = Body(0, 0, 0, 0, 0, 0)
-    walker = Walker()
+def test_walker_turns_first_then_walks_at_speed_and_the_gain_shortens_the_walk() -> None:
+    walker = Walker((0.0, 0.0, 0.0))
     dt = 0.02
     steps = 0
-    while not walker.step(body, (0.0, 3.0), dt, 0.0, 1.0):
+    while not walker.step((0.0, 3.0), dt, 0.0, 1.26):
         steps += 1
         assert steps < 1000
     # A quarter turn at 90 deg/s takes 1 s, then 3 m at 1 m/s takes 3 s.
     assert steps * dt == pytest.approx(4.0, abs=0.1)
-    assert turn_toward(0.0, math.pi / 2, 0.1) == pytest.approx(0.1)
+    assert walker.virtual[1] == pytest.approx(3.0, abs=0.06)
+    assert walker.physical[1] == pytest.approx(walker.virtual[1] / 1.26, abs=1e-9)
+    heading, left = turn_toward(np.zeros(1), np.full(1, math.pi / 2), 0.1)
+    assert heading[0] == pytest.approx(0.1) and left[0] == pytest.approx(math.pi / 2 - 0.1)
+
+
+def test_starts_keep_their_margin_and_seeds_are_not_used_up() -> None:
+    space = PhysicalSpace([(0, 0), (4, 0), (4, 1), (1, 1), (1, 4), (0, 4)])
+    clearance = space.clearance(0.4)
+    rng = np_random(3)
+    for _ in range(200):
+        x, y, _ = random_start(rng, clearance, 0.45)
+        assert clearance.wall_distance(np.array([x]), np.array([y]))[0] > 0.45
+    seq = np.random.SeedSequence(7)
+    first = [c.generate_state(1)[0] for c in children(seq, 3)]
+    assert first == [c.generate_state(1)[0] for c in children(seq, 3)]
+    assert first == [c.generate_state(1)[0] for c in np.random.SeedSequence(7).spawn(3)]

@@ -1,7 +1,7 @@
 """A headless bot headset: the reference client of docs/protocol.md.
 
 It joins through the HTTP API, speaks the WebSocket protocol, walks with the simulator's
-user model (:mod:`rdw_core.walker`), applies the gains it receives, turns to the reset
+user model (:mod:`rdw_sim.walker`), applies the gains it receives, turns to the reset
 heading at 90 deg/s when told to reset, reports ``reset_done``, waits for ``resume``,
 streams poses at a fixed rate, keeps a clock offset and round-trip estimate from
 ``ping``, and reconnects with its reconnect token after a drop, backing off exponentially.
@@ -19,15 +19,16 @@ from collections import Counter
 from dataclasses import dataclass, field
 from typing import Any
 
-import numpy as np
 import websockets
 from websockets.asyncio.client import ClientConnection
 
 from rdw_core.space import PhysicalSpace
-from rdw_core.walker import Body, Walker, random_turn_target, turn_toward
+from rdw_sim.seeding import np_random
+from rdw_sim.walker import Walker, random_start, random_turn_target
 
 RESET_TURN_RATE = math.pi / 2  # 90 deg/s
 RESET_FACING = math.radians(1.0)
+START_MARGIN = 0.1  # m beyond the reset buffer
 
 
 def http_json(method: str, url: str, body: Any = None, timeout: float = 10.0) -> Any:
@@ -87,8 +88,8 @@ class Bot:
         self.space_id = space_id
         self.name = name
         self.rate = rate
-        self.rng = np.random.default_rng(seed)
-        self.walker = Walker(speed=speed)
+        self.rng = np_random(seed)
+        self.speed = speed
         self.record = record
         self.reconnect_tries = reconnect_tries
         self.stats = BotStats()
@@ -96,7 +97,7 @@ class Bot:
         self.player_id = ""
         self.ws: ClientConnection | None = None
         self.space: PhysicalSpace | None = None
-        self.body = Body(0, 0, 0, 0, 0, 0)
+        self.walker = Walker((0.0, 0.0, 0.0), speed=speed)
         self.target: tuple[float, float] | None = None
         self.target_mode = "client"
         self.curvature = 0.0
@@ -147,17 +148,8 @@ class Bot:
     def _place(self, buffer: float) -> None:
         """Start somewhere in the room with clearance, facing a random way."""
         assert self.space is not None
-        clearance = self.space.clearance(buffer)
-        minx, miny, maxx, maxy = self.space.walkable.bounds
-        for _ in range(10_000):
-            x, y = self.rng.uniform(minx, maxx), self.rng.uniform(miny, maxy)
-            if (
-                clearance.inside(x, y)
-                and clearance.wall_distance(np.array([x]), np.array([y]))[0] > buffer + 0.1
-            ):
-                break
-        h = float(self.rng.uniform(-math.pi, math.pi))
-        self.body = Body(float(x), float(y), h, 0.0, 0.0, h)
+        start = random_start(self.rng, self.space.clearance(buffer), buffer + START_MARGIN)
+        self.walker = Walker(start, speed=self.speed)
 
     # -- running -------------------------------------------------------------------------
 
@@ -269,29 +261,26 @@ class Bot:
             await self._step(ws, dt, now)
 
     async def _step(self, ws: ClientConnection, dt: float, now: float) -> None:
-        b = self.body
+        w = self.walker
         if self.reset is not None:
             # Frozen in the world: only the physical heading turns, toward the reset heading.
-            goal = float(self.reset["heading"])
-            b.ph = turn_toward(b.ph, goal, RESET_TURN_RATE * dt)
-            if (
-                abs(math.remainder(goal - b.ph, 2 * math.pi)) <= RESET_FACING
-                and not self.reset_reported
-            ):
+            left = w.turn_physically(float(self.reset["heading"]), RESET_TURN_RATE * dt)
+            if abs(left) <= RESET_FACING and not self.reset_reported:
                 self.reset_reported = True
                 await ws.send(
                     json.dumps({"type": "reset_done", "reset_id": self.reset["reset_id"]})
                 )
         else:
             if self.target is None and self.target_mode == "client":
-                self.target = random_turn_target(self.rng, b.vx, b.vy, b.vh)
+                self.target = random_turn_target(self.rng, *w.virtual)
                 await ws.send(
                     json.dumps({"type": "target", "x": self.target[0], "y": self.target[1]})
                 )
-            if self.target is not None and self.walker.step(
-                b, self.target, dt, self.curvature, self.translation
+            if self.target is not None and w.step(
+                self.target, dt, self.curvature, self.translation
             ):
                 self.target = None
+        (px, py, ph), (vx, vy, vh) = w.physical, w.virtual
         self._seq += 1
         await ws.send(
             json.dumps(
@@ -299,12 +288,12 @@ class Bot:
                     "type": "pose",
                     "seq": self._seq,
                     "t": now,
-                    "physical": {"x": b.px, "y": b.py, "heading": b.ph},
-                    "virtual": {"x": b.vx, "y": b.vy, "heading": b.vh},
+                    "physical": {"x": px, "y": py, "heading": ph},
+                    "virtual": {"x": vx, "y": vy, "heading": vh},
                 }
             )
         )
         self.stats.poses_sent += 1
         if self.record:
             rid = int(self.reset["reset_id"]) if self.reset is not None else None
-            self.samples.append(Sample(now, b.px, b.py, b.vx, b.vy, rid))
+            self.samples.append(Sample(now, px, py, vx, vy, rid))

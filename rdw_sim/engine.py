@@ -1,0 +1,190 @@
+"""The lockstep simulator: every trial of one (rooms, method) pair at once.
+
+Per trial: ``n`` users, each in their own room, share an open virtual plane and walk the
+RandomTurn path (:mod:`rdw_sim.walker`). When any user is due a reset, every user of that
+trial freezes in the virtual world, turns physically to the heading its method chooses,
+and all resume together when the last one is done (the locomotion fairness constraint).
+A trial ends when every user has walked more than ``distance`` virtual metres.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from rdw_core.params import ControllerParams
+from rdw_core.space import PhysicalSpace
+from rdw_sim.batch import RESET_TURN, RESET_WAIT, Batch, SimConfig
+from rdw_sim.methods import Method, PlanningMethod, SteeringMethod, make_method
+from rdw_sim.walker import (
+    WALK,
+    BoolArray,
+    WalkStep,
+    finish_step,
+    move_on_arc,
+    move_virtual,
+    plan_step,
+    turn_toward,
+)
+
+
+@dataclass(frozen=True)
+class TrialResult:
+    """Metrics of one trial. Per-user tuples have ``n`` entries."""
+
+    common_resets: int
+    resets_triggered: tuple[int, ...]
+    virtual_distance: tuple[float, ...]
+    physical_distance: tuple[float, ...]
+    mean_translation_gain: tuple[float, ...]
+    injected_rotation: tuple[float, ...]  # radians, curvature and rotation together
+    sim_time: float
+    completed: bool
+
+    @property
+    def distance_between_resets(self) -> float:
+        """Mean virtual distance per user between common resets."""
+        return float(np.mean(self.virtual_distance)) / max(1, self.common_resets)
+
+
+def simulate(
+    spaces: Sequence[PhysicalSpace],
+    method: str | Method,
+    seeds: Sequence[np.random.SeedSequence],
+    params: ControllerParams | None = None,
+    config: SimConfig | None = None,
+    on_step: Callable[[Batch], None] | None = None,
+) -> list[TrialResult]:
+    """Run one trial per seed, all in lockstep; results in seed order.
+
+    ``on_step``, if given, sees the batch after every step (tests use it to watch).
+    """
+    params = params or ControllerParams()
+    config = config or SimConfig()
+    m = make_method(method) if isinstance(method, str) else method
+    b = Batch(spaces, seeds, params, config)
+    m.setup(b)
+    step = 0
+    max_steps = int(config.max_time / config.dt)
+    while b.live.any() and step < max_steps:
+        step += 1
+        moving = b.live[:, None] & (b.phase <= WALK)
+        _walk(b, m, moving)
+        _start_common_resets(b, m, moving)
+        _turn_for_resets(b, m)
+        if on_step is not None:
+            on_step(b)
+        finished = b.live & ~b.in_reset & (b.virtual > config.distance).all(axis=1)
+        if finished.any():
+            b.live[finished] = False
+            b.end_time[finished] = step * config.dt
+    return _results(b, step * config.dt)
+
+
+def _walk(b: Batch, m: Method, moving: BoolArray) -> None:
+    """Own motion and its redirection: turn toward the waypoint, or walk to it."""
+    config, params = b.config, b.params
+    dt = config.dt
+    w = plan_step(b.phase, b.vx, b.vy, b.vh, b.tx, b.ty, moving, b.speed, config.turn_rate, dt)
+    g_lo, g_hi = params.gain_t_min, params.gain_t_max
+    if isinstance(m, SteeringMethod):
+        steer, gain = m.steer(b, dt)
+        steer = np.where(moving, steer, 0.0)
+        gain = np.clip(gain, g_lo, g_hi)
+        s = w.adv / gain
+        b.px += s * np.cos(b.ph)
+        b.py += s * np.sin(b.ph)
+        b.ph += w.rot + steer
+        b.injected += np.abs(steer)
+    else:
+        gain = b.gain
+        s = w.adv / gain
+        b.px, b.py, h2 = move_on_arc(b.px, b.py, b.ph, s, b.kappa)
+        b.ph = h2 + w.rot
+        b.injected += np.abs(b.kappa * s)
+    b.vx, b.vy, b.vh = move_virtual(b.vx, b.vy, b.vh, w)
+    b.virtual += w.adv
+    b.physical += s
+    b.gain_weighted += w.adv * gain
+    b.step_distance = s
+    b.turn_step = w.rot
+    finish_step(b.phase, w)
+    _new_waypoints_and_segments(b, m, w)
+
+
+def _new_waypoints_and_segments(b: Batch, m: Method, w: WalkStep) -> None:
+    for i, j in zip(*np.nonzero(w.reached), strict=True):
+        b.new_target(int(i), int(j))
+    if isinstance(m, PlanningMethod):
+        k_hi = 1.0 / b.params.min_radius
+        for i, j in zip(*np.nonzero(w.started), strict=True):
+            kk, gg = m.segment_start(b, int(i), int(j))
+            b.kappa[i, j] = float(np.clip(kk, -k_hi, k_hi))
+            b.gain[i, j] = float(np.clip(gg, b.params.gain_t_min, b.params.gain_t_max))
+
+
+def _start_common_resets(b: Batch, m: Method, moving: BoolArray) -> None:
+    """A trial in which any moving user is due starts a common reset for all its users."""
+    due = np.asarray(b.geo.reset_due(b.px, b.py, b.ph), dtype=bool) & moving
+    trial_due = due.any(axis=1) & ~b.in_reset & b.live
+    if not trial_due.any():
+        return
+    ts = np.flatnonzero(trial_due).astype(np.intp)
+    b.triggered[ts] += due[ts]
+    b.common[ts] += 1
+    b.in_reset[ts] = True
+    b.saved_phase[ts] = b.phase[ts]
+    b.phase[ts] = RESET_TURN
+    if isinstance(m, SteeringMethod):
+        b.reset_heading[ts] = m.reset_headings(b, ts)
+    elif isinstance(m, PlanningMethod):
+        k_hi = 1.0 / b.params.min_radius
+        for t in ts:
+            heads, curvs, gains = m.common_reset(b, int(t))
+            b.reset_heading[t] = heads
+            b.next_kappa[t] = np.clip(curvs, -k_hi, k_hi)
+            b.next_gain[t] = np.clip(gains, b.params.gain_t_min, b.params.gain_t_max)
+
+
+def _turn_for_resets(b: Batch, m: Method) -> None:
+    """Resetting users turn in place; a trial resumes when all of its users are done."""
+    resetting = b.phase == RESET_TURN
+    if not resetting.any():
+        return
+    max_turn = b.config.turn_rate * b.config.dt
+    turned, left = turn_toward(b.ph, b.reset_heading, max_turn)
+    b.ph = np.where(resetting, turned, b.ph)
+    b.phase[resetting & (np.abs(left) <= 1e-9)] = RESET_WAIT
+    over = b.in_reset & (b.phase == RESET_WAIT).all(axis=1)
+    if not over.any():
+        return
+    ts = np.nonzero(over)[0]
+    b.phase[ts] = b.saved_phase[ts]
+    b.in_reset[ts] = False
+    if isinstance(m, PlanningMethod):
+        walk = b.phase[ts] == WALK
+        b.kappa[ts] = np.where(walk, b.next_kappa[ts], b.kappa[ts])
+        b.gain[ts] = np.where(walk, b.next_gain[ts], b.gain[ts])
+
+
+def _results(b: Batch, elapsed: float) -> list[TrialResult]:
+    out = []
+    for i in range(b.shape[0]):
+        completed = not b.live[i]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            mean_gain = np.where(b.virtual[i] > 0, b.gain_weighted[i] / b.virtual[i], 1.0)
+        out.append(
+            TrialResult(
+                common_resets=int(b.common[i]),
+                resets_triggered=tuple(int(v) for v in b.triggered[i]),
+                virtual_distance=tuple(float(v) for v in b.virtual[i]),
+                physical_distance=tuple(float(v) for v in b.physical[i]),
+                mean_translation_gain=tuple(float(v) for v in mean_gain),
+                injected_rotation=tuple(float(v) for v in b.injected[i]),
+                sim_time=float(b.end_time[i]) if completed else elapsed,
+                completed=completed,
+            )
+        )
+    return out
