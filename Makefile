@@ -24,7 +24,7 @@ browser:
 test: $(STAMP) browser
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
-	$(BIN)/mypy rdw_core server clients experiments
+	$(BIN)/mypy fairwalk rdw_core rdw_sim server clients experiments tests bench
 	$(BIN)/pytest
 
 bench: $(STAMP)

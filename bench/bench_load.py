@@ -44,7 +44,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as data:
         env = {**os.environ, "FAIRWALK_DATA_DIR": data}
         server = subprocess.Popen(
-            [sys.executable, "-m", "server.cli", "serve", "--port", str(port)],
+            [sys.executable, "-m", "fairwalk", "serve", "--port", str(port)],
             cwd=ROOT,
             env=env,
             stdout=subprocess.DEVNULL,

@@ -18,12 +18,13 @@ import subprocess
 import sys
 import tempfile
 import time
-import urllib.request
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import websockets
+
+from clients.http import call
 
 ROOT = Path(__file__).resolve().parent.parent
 PLAYERS = 8
@@ -56,11 +57,7 @@ def start(cmd: list[str], port: int, env: dict[str, str]) -> subprocess.Popen[by
 
 
 def post(url: str, body: dict[str, Any]) -> Any:
-    req = urllib.request.Request(
-        url, json.dumps(body).encode(), {"Content-Type": "application/json"}
-    )
-    with urllib.request.urlopen(req, timeout=10) as r:
-        return json.loads(r.read())
+    return call("POST", url, body)
 
 
 def pose(seq: int) -> str:
@@ -157,7 +154,7 @@ def bench_fairwalk() -> tuple[float, list[float]]:
             "FAIRWALK_MAX_MESSAGES_PER_SECOND": "1e9",
             "FAIRWALK_OUTGOING_QUEUE": "100000",
         }
-        proc = start([sys.executable, "-m", "server.cli", "serve", "--port", str(port)], port, env)
+        proc = start([sys.executable, "-m", "fairwalk", "serve", "--port", str(port)], port, env)
         try:
             base = f"http://127.0.0.1:{port}"
             space = post(

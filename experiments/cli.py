@@ -9,6 +9,7 @@ import time
 from pathlib import Path
 
 from experiments.configs import Configuration, configurations, load_space
+from experiments.errors import LayoutFileError
 from experiments.report import summarise, write_csv, write_json, write_markdown, write_plots
 from experiments.sweep import run_sweep
 from rdw_sim import METHODS, SimConfig
@@ -37,7 +38,7 @@ def run(args: argparse.Namespace) -> int:
     if args.spaces:
         try:
             spaces = tuple(load_space(p) for p in args.spaces)
-        except ValueError as exc:
+        except LayoutFileError as exc:
             print(f"fairwalk sim: {exc}", file=sys.stderr)
             return 2
         configs = [Configuration("custom", "custom", spaces)]

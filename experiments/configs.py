@@ -6,6 +6,7 @@ import json
 from dataclasses import dataclass
 from pathlib import Path
 
+from experiments.errors import ExperimentError, LayoutFileError
 from rdw_core.errors import InvalidSpaceError
 from rdw_core.space import PhysicalSpace
 
@@ -24,17 +25,17 @@ class Configuration:
 
 
 def load_space(path: Path) -> PhysicalSpace:
-    """A layout file; a bad one raises ValueError naming the file and the problem."""
+    """A layout file; a bad one raises :class:`LayoutFileError` naming file and problem."""
     try:
         data = json.loads(Path(path).read_text())
     except OSError as exc:
-        raise ValueError(f"{path}: cannot read it ({exc.strerror})") from None
+        raise LayoutFileError(f"{path}: cannot read it ({exc.strerror})") from None
     except json.JSONDecodeError as exc:
-        raise ValueError(f"{path}: not valid JSON ({exc.msg} at line {exc.lineno})") from None
+        raise LayoutFileError(f"{path}: not valid JSON ({exc.msg} at line {exc.lineno})") from None
     try:
         space = PhysicalSpace.from_dict(data)
     except InvalidSpaceError as exc:
-        raise ValueError(f"{path}: {exc}") from None
+        raise LayoutFileError(f"{path}: {exc}") from None
     if not space.name:
         space = PhysicalSpace(space.boundary, space.obstacles, name=Path(path).stem)
     return space
@@ -62,5 +63,5 @@ def configurations(experiment: str) -> list[Configuration]:
     if experiment == "sanity":
         out += [Configuration(f"single-{s}", "sanity", (_rect(s, s),)) for s in (5, 10)]
     if not out:
-        raise ValueError(f"unknown experiment {experiment!r}; use A, B, C, D, all or sanity")
+        raise ExperimentError(f"unknown experiment {experiment!r}; use A, B, C, D, all or sanity")
     return out

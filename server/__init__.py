@@ -1,1 +1,1 @@
-"""FairWalk's room service: a thin asyncio shell around a pure room state machine."""
+"""The FairWalk room service: a pure room layer and the shell around it."""

@@ -11,8 +11,8 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-from server.runner import make_server
-from server.settings import Settings
+from server.shell.runner import make_server
+from server.shell.settings import Settings
 
 
 class LiveServer:

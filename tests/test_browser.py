@@ -12,7 +12,7 @@ import json
 import os
 import shutil
 import threading
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -76,14 +76,23 @@ def make_space(base: str, w: float, d: float) -> str:
     return str(body["id"])
 
 
-def run_bots(base: str, room: str, spaces: list[str], seconds: float) -> threading.Thread:
+def run_bots(base: str, room: str, spaces: list[str], seconds: float) -> Callable[[], None]:
+    """Bots play in a thread for at most ``seconds``; call the result to stop them."""
+    bots = [Bot(base, room, sp, name=f"bot{i}", rate=60, seed=i) for i, sp in enumerate(spaces)]
+
     async def play() -> None:
-        bots = [Bot(base, room, sp, name=f"bot{i}", rate=60, seed=i) for i, sp in enumerate(spaces)]
         await asyncio.gather(*(b.run(seconds) for b in bots))
 
     thread = threading.Thread(target=lambda: asyncio.run(play()), daemon=True)
     thread.start()
-    return thread
+
+    def stop() -> None:
+        for b in bots:
+            b.stop()
+        thread.join(5)
+        assert not thread.is_alive()
+
+    return stop
 
 
 def test_dashboard_lists_a_room_and_its_reset_count_rises(
@@ -92,7 +101,7 @@ def test_dashboard_lists_a_room_and_its_reset_count_rises(
     base = server.http
     spaces = [make_space(base, 2.2, 2.2), make_space(base, 6, 4)]
     room = http("POST", f"{base}/v1/rooms", {"max_players": 2})[1]["id"]
-    bots = run_bots(base, room, spaces, 14.0)
+    stop_bots = run_bots(base, room, spaces, 14.0)
     page, errors = open_page(browser, f"{base}/?room={room}")
     page.wait_for_selector(f"tr[data-room-id='{room}']", timeout=10_000)
     page.wait_for_selector(
@@ -108,7 +117,7 @@ def test_dashboard_lists_a_room_and_its_reset_count_rises(
     shot(page, "dashboard")
     listed = page.inner_text(f"tr[data-room-id='{room}'] td.resets")
     assert listed.isdigit()
-    bots.join(20)
+    stop_bots()
     assert errors == []
 
 

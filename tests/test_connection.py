@@ -5,7 +5,7 @@ from __future__ import annotations
 import asyncio
 from typing import Any
 
-from server.connection import Connection
+from server.shell.connection import Connection
 
 
 class StuckSocket:

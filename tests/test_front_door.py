@@ -23,7 +23,7 @@ def test_serve_starts_answers_and_shuts_down(tmp_path: Path) -> None:
     port = _free_port()
     env = {**os.environ, "FAIRWALK_DATA_DIR": str(tmp_path / "data")}
     proc = subprocess.Popen(
-        [sys.executable, "-m", "server.cli", "serve", "--port", str(port)],
+        [sys.executable, "-m", "fairwalk", "serve", "--port", str(port)],
         env=env,
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,

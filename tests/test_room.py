@@ -10,10 +10,11 @@ import pytest
 from rdw_core.params import ControllerParams
 from rdw_core.skeleton import SkeletonTable
 from rdw_core.space import PhysicalSpace
-from server.decisions import decide_reset, decide_segment
-from server.effects import Close, DecideReset, DecideSegment, Effect, Log, Send
-from server.protocol import Ping, Pose, ResetDone, Target, parse_client_message
-from server.room import Phase, Room, RoomConfig, RoomError
+from server.errors import RoomError
+from server.room.effects import Close, DecideReset, DecideSegment, Effect, Log, Send
+from server.room.protocol import Ping, Pose, ResetDone, Target, parse_client_message
+from server.room.room import Room
+from server.room.state import Phase, RoomConfig
 
 P = ControllerParams()
 SMALL = SkeletonTable.build(PhysicalSpace.rectangle(3, 3), P)
@@ -25,7 +26,10 @@ class Harness:
 
     def __init__(self, **kwargs: Any) -> None:
         self.now = 100.0
-        self.room = Room("rm_test", config=RoomConfig(reset_timeout=5.0), now=self.now, **kwargs)
+        tokens = iter(f"token-{i}" for i in range(1000))
+        self.room = Room(
+            "rm_test", tokens=lambda: next(tokens), config=RoomConfig(reset_timeout=5.0), **kwargs
+        )
         self.inbox: dict[str, list[dict[str, Any]]] = {}
         self.logs: list[Log] = []
         self.closed: list[Close] = []
@@ -36,16 +40,15 @@ class Harness:
             if isinstance(eff, Send):
                 for pid in eff.to:
                     if self.room.players.get(pid) and self.room.players[pid].connected:
-                        self.inbox.setdefault(pid, []).append(eff.message)
+                        self.inbox.setdefault(pid, []).append(eff.message.model_dump(mode="json"))
             elif isinstance(eff, Log):
                 self.logs.append(eff)
             elif isinstance(eff, Close):
                 self.closed.append(eff)
             elif isinstance(eff, DecideReset):
-                decisions = decide_reset(self.room.method, self.room.controller, eff.users)
-                self.run(self.room.apply_reset_decisions(eff.reset_id, decisions, self.now))
+                self.run(self.room.apply_reset_decisions(eff.reset_id, eff.run(), self.now))
             elif isinstance(eff, DecideSegment):
-                d = decide_segment(self.room.method, self.room.controller, eff.user)
+                d = eff.run()
                 self.run(self.room.apply_segment_decision(eff.player_id, eff.segment, d, self.now))
 
     def join(self, pid: str, table: SkeletonTable) -> None:
@@ -95,10 +98,10 @@ def test_a_wall_resets_everyone_and_all_resume_together() -> None:
     assert ra["cause"] == rb["cause"] == {"player_id": "a", "reason": "boundary"}
     assert 2.4 <= ra["position"]["x"] <= 2.6  # due at 2.6, less the look-ahead
     # While the reset is open, nobody's virtual position advances.
-    frozen = h.room.players["b"].virt
+    frozen = h.room.players["b"].motion.virt
     h.now += 0.1
     h.pose("b", (4.1, 4.0, 0.5), (11.0, 10.0, 0.0))
-    assert h.room.players["b"].virt == frozen
+    assert h.room.players["b"].motion.virt == frozen
     h.run(h.room.handle("a", ResetDone(type="reset_done", reset_id=1), h.now))
     assert "resume" not in h.types("a")
     h.run(h.room.handle("b", ResetDone(type="reset_done", reset_id=1), h.now))
@@ -156,14 +159,14 @@ def test_full_room_and_bad_method() -> None:
     with pytest.raises(RoomError, match="full"):
         h.room.reserve_seat("b", "b", "sp", SMALL, h.now)
     with pytest.raises(RoomError, match="unknown method"):
-        Room("r", method="s2c")
+        Room("r", tokens=lambda: "t", method="s2c")
 
 
 def test_bad_poses_get_errors_and_change_nothing() -> None:
     h = Harness()
     h.join("a", SMALL)
     h.pose("a", (1.0, 1.0, 0.0), (0.0, 0.0, 0.0))
-    before = h.room.players["a"].phys
+    before = h.room.players["a"].motion.phys
     stale = Pose.model_validate(
         {
             "type": "pose",
@@ -177,7 +180,7 @@ def test_bad_poses_get_errors_and_change_nothing() -> None:
     assert h.last("a", "error")["code"] == "seq_backwards"
     h.pose("a", (9.0, 9.0, 0.0), (0.0, 0.0, 0.0))
     assert h.last("a", "error")["code"] == "pose_outside_space"
-    assert h.room.players["a"].phys == before
+    assert h.room.players["a"].motion.phys == before
     h.run(h.room.handle("a", ResetDone(type="reset_done", reset_id=42), h.now))
     assert h.last("a", "error")["code"] == "unknown_reset"
 
@@ -216,7 +219,7 @@ def test_speed_estimate_is_the_mean_of_the_last_segment() -> None:
         h.now += 0.1
         x += 0.08  # 0.8 m/s virtual
         h.pose("a", (1.0 + x, 4.0, 0.0), (x, 0.0, 0.0))
-    assert h.room.players["a"].speed == pytest.approx(0.8, rel=0.1)
+    assert h.room.players["a"].motion.speed == pytest.approx(0.8, rel=0.1)
 
 
 def test_hello_after_hello_is_an_error() -> None:

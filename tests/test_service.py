@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 import websockets
 
-from server.settings import Settings
+from server.shell.settings import Settings
 from tests.live_server import LiveServer, live_server
 from tests.wsclient import Player, ahttp, connect, http, new_room, new_space, run, seat
 
@@ -151,12 +151,6 @@ def test_tokens_are_checked(srv: LiveServer, tmp_path: Path) -> None:
         assert await refused(s1["ws_url"], {"seat_token": s1["seat_token"], "protocol": 9}) == (
             "unsupported_protocol",
             4002,
-        )
-        s2 = await seat(base, room1, sp, "b")
-        await asyncio.sleep(3.2)
-        assert await refused(s2["ws_url"], {"seat_token": s2["seat_token"]}) == (
-            "token_expired",
-            4003,
         )
         # No hello at all: the server gives up after hello_timeout.
         ws = await connect(s1["ws_url"])

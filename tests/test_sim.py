@@ -196,7 +196,7 @@ def test_a_bad_spaces_file_names_the_file_and_the_problem(tmp_path: Path) -> Non
             [
                 sys.executable,
                 "-m",
-                "server.cli",
+                "fairwalk",
                 "sim",
                 "--spaces",
                 str(path),

@@ -14,7 +14,6 @@ import contextlib
 import json
 import math
 import time
-import urllib.request
 from collections import Counter
 from dataclasses import dataclass, field
 from typing import Any
@@ -22,6 +21,8 @@ from typing import Any
 import websockets
 from websockets.asyncio.client import ClientConnection
 
+from clients.errors import ClientError, JoinRefusedError
+from clients.http import call
 from rdw_core.space import PhysicalSpace
 from rdw_sim.seeding import np_random
 from rdw_sim.walker import Walker, random_start, random_turn_target
@@ -29,16 +30,6 @@ from rdw_sim.walker import Walker, random_start, random_turn_target
 RESET_TURN_RATE = math.pi / 2  # 90 deg/s
 RESET_FACING = math.radians(1.0)
 START_MARGIN = 0.1  # m beyond the reset buffer
-
-
-def http_json(method: str, url: str, body: Any = None, timeout: float = 10.0) -> Any:
-    """A small blocking JSON request (run it in a thread from async code)."""
-    data = None if body is None else json.dumps(body).encode()
-    req = urllib.request.Request(
-        url, data=data, method=method, headers={"Content-Type": "application/json"}
-    )
-    with urllib.request.urlopen(req, timeout=timeout) as r:
-        return json.loads(r.read() or b"null")
 
 
 @dataclass
@@ -115,7 +106,7 @@ class Bot:
 
     async def join(self) -> None:
         seat = await asyncio.to_thread(
-            http_json,
+            call,
             "POST",
             f"{self.server}/v1/rooms/{self.room_id}/seats",
             {"name": self.name, "space_id": self.space_id},
@@ -135,7 +126,7 @@ class Bot:
                 break
             if msg["type"] == "error":
                 await ws.close()
-                raise ConnectionRefusedError(f"{msg['code']}: {msg['message']}")
+                raise JoinRefusedError(msg["code"], msg["message"])
         first = self.space is None
         self.ws = ws
         self.stats.connects += 1
@@ -158,7 +149,7 @@ class Bot:
         try:
             if self.ws is None:
                 await self.join()
-        except (OSError, ConnectionRefusedError, TimeoutError, websockets.WebSocketException):
+        except (OSError, ClientError, TimeoutError, websockets.WebSocketException):
             self.stats.failed = True
             return self.stats
         deadline = time.monotonic() + duration
@@ -198,7 +189,7 @@ class Bot:
                 await self._connect({"reconnect_token": self._reconnect_token})
                 self.stats.reconnects += 1
                 return True
-            except (OSError, ConnectionRefusedError, TimeoutError, websockets.WebSocketException):
+            except (OSError, ClientError, TimeoutError, websockets.WebSocketException):
                 delay = min(5.0, delay * 2)
         return False
 

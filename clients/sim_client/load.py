@@ -19,7 +19,9 @@ from typing import Any
 
 import numpy as np
 
-from clients.sim_client.bot import Bot, http_json
+from clients.errors import LoadPlanError
+from clients.http import call
+from clients.sim_client.bot import Bot
 
 MAX_BOTS = 2000
 MAX_DURATION = 3600.0
@@ -46,16 +48,16 @@ def check_loopback(server: str) -> None:
     except ValueError:
         ok = False
     if not ok:
-        raise SystemExit(f"fairwalk bots only targets a server on this machine, not {host!r}")
+        raise LoadPlanError(f"fairwalk bots only targets a server on this machine, not {host!r}")
 
 
 def prepare(plan: LoadPlan) -> list[tuple[str, list[str]]]:
     """Create the spaces and rooms; returns (room_id, space ids of its players) per room."""
     layouts = [json.loads(Path(p).read_text()) for p in plan.spaces] or [DEFAULT_LAYOUT]
-    space_ids = [http_json("POST", f"{plan.server}/v1/spaces", lay)["id"] for lay in layouts]
+    space_ids = [call("POST", f"{plan.server}/v1/spaces", lay)["id"] for lay in layouts]
     rooms = []
     for _ in range(plan.rooms):
-        room = http_json(
+        room = call(
             "POST", f"{plan.server}/v1/rooms", {"method": plan.method, "max_players": plan.players}
         )
         rooms.append((room["id"], [space_ids[i % len(space_ids)] for i in range(plan.players)]))
@@ -159,9 +161,9 @@ def run_load(plan: LoadPlan, *, live: bool = True) -> dict[str, Any]:
     """Run the plan; the merged summary (what ``--json`` writes)."""
     check_loopback(plan.server)
     if plan.rooms * plan.players > MAX_BOTS:
-        raise SystemExit(f"at most {MAX_BOTS} bots per run")
+        raise LoadPlanError(f"at most {MAX_BOTS} bots per run")
     if not 0 < plan.duration <= MAX_DURATION:
-        raise SystemExit(f"duration must be in (0, {MAX_DURATION:g}] seconds")
+        raise LoadPlanError(f"duration must be in (0, {MAX_DURATION:g}] seconds")
     rooms = prepare(plan)
     if plan.procs <= 1:
         result = asyncio.run(run_rooms(plan, rooms, 0, live))

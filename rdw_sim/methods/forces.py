@@ -13,30 +13,40 @@ from rdw_core.params import FloatArray
 
 if TYPE_CHECKING:
     from rdw_sim.batch import Batch
+    from rdw_sim.geometry import SlotGeometry
 
 IndexArray = npt.NDArray[np.intp]
 DEG = math.pi / 180.0
 
 
 def thomas_force(batch: Batch, x: FloatArray, y: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """Negative gradient of sum 1/d over the nearest point of every edge (Thomas et al.).
+    """Negative gradient of sum 1/d over the nearest point of every edge (Thomas et al.)."""
+    return wall_force(batch.geo, x, y)
+
+
+def wall_force(geo: SlotGeometry, x: FloatArray, y: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """:func:`thomas_force` for points ``(..., n)`` of the slots of ``geo``.
 
     Padded edges (at :data:`~rdw_core.boundary.FAR`) add terms of about 1e-12.
     """
-    rx, ry, d = batch.geo.nearest(x, y)
+    rx, ry, d = geo.nearest(x, y)
     d3 = np.maximum(d, 1e-3) ** 3
     return (rx / d3).sum(axis=-1), (ry / d3).sum(axis=-1)
 
 
 def reset_to_gradient(batch: Batch, trials: IndexArray) -> FloatArray:
+    """R2G for every user of ``trials``: headings ``(len(trials), n)``."""
+    return gradient_heading(batch.geo, batch.px[trials], batch.py[trials])
+
+
+def gradient_heading(geo: SlotGeometry, x: FloatArray, y: FloatArray) -> FloatArray:
     """R2G: face the APF force; if that points into the nearest wall, face the wall's
-    inward normal."""
-    x, y = batch.px[trials], batch.py[trials]
-    fx, fy = thomas_force(batch, x, y)
-    _, _, d = batch.geo.nearest(x, y)
+    inward normal. Points ``(..., n)`` in the slots of ``geo``."""
+    fx, fy = wall_force(geo, x, y)
+    _, _, d = geo.nearest(x, y)
     k = np.argmin(d, axis=-1)[..., None]
-    nx = np.take_along_axis(np.broadcast_to(batch.geo.nx, d.shape), k, axis=-1)[..., 0]
-    ny = np.take_along_axis(np.broadcast_to(batch.geo.ny, d.shape), k, axis=-1)[..., 0]
+    nx = np.take_along_axis(np.broadcast_to(geo.nx, d.shape), k, axis=-1)[..., 0]
+    ny = np.take_along_axis(np.broadcast_to(geo.ny, d.shape), k, axis=-1)[..., 0]
     into_wall = fx * nx + fy * ny < 0
     hx = np.where(into_wall, nx, fx)
     hy = np.where(into_wall, ny, fy)

@@ -1,64 +1,26 @@
-"""The WebSocket wire protocol, version 1: parse client messages, build server messages.
+"""The WebSocket wire protocol, version 1: what clients send, parsed.
 
 Client messages are parsed by one pydantic ``TypeAdapter`` over a union discriminated by
-``type`` (built once: it is the fastest way pydantic offers). Server messages are plain
-dicts serialised with orjson. ``docs/protocol.md`` documents both.
+``type`` (built once: it is the fastest way pydantic offers). What the server sends is in
+:mod:`server.room.messages`. ``docs/protocol.md`` documents both.
 """
 
 from __future__ import annotations
 
-import enum
-from typing import Annotated, Any, Literal
+from typing import Annotated, Literal
 
 import orjson
 from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError
 
+from rdw_core.space import MAX_COORD
+from server.errors import ErrorCode, ProtocolError
+
 PROTOCOL_VERSION = 1
 
-# Room coordinates are metres and rooms are at most 100 m across; anything past this is
-# a client bug, not a pose.
-_COORD = Annotated[float, Field(ge=-1e4, le=1e4)]
+# Rooms lie within MAX_COORD metres of their origin; anything past that is a client bug.
+_COORD = Annotated[float, Field(ge=-MAX_COORD, le=MAX_COORD)]
 _ANGLE = Annotated[float, Field(ge=-1e3, le=1e3)]
 _TIME = Annotated[float, Field(ge=-1e12, le=1e12)]
-
-
-class ErrorCode(enum.StrEnum):
-    """Stable codes of ``error`` messages."""
-
-    BAD_JSON = "bad_json"
-    UNKNOWN_TYPE = "unknown_type"
-    INVALID_MESSAGE = "invalid_message"
-    HELLO_REQUIRED = "hello_required"
-    HELLO_TIMEOUT = "hello_timeout"
-    UNSUPPORTED_PROTOCOL = "unsupported_protocol"
-    BAD_TOKEN = "bad_token"
-    TOKEN_EXPIRED = "token_expired"
-    TOKEN_REUSED = "token_reused"
-    WRONG_ROOM = "wrong_room"
-    SEQ_BACKWARDS = "seq_backwards"
-    POSE_OUTSIDE_SPACE = "pose_outside_space"
-    UNKNOWN_RESET = "unknown_reset"
-    TARGET_NOT_ALLOWED = "target_not_allowed"
-    RATE_LIMITED = "rate_limited"
-    FRAME_TOO_LARGE = "frame_too_large"
-    SLOW_CONSUMER = "slow_consumer"
-    ROOM_CLOSED = "room_closed"
-    RESET_MISSED = "reset_missed"
-
-
-class CloseCode(enum.IntEnum):
-    """WebSocket close codes the server uses."""
-
-    NORMAL = 1000
-    GOING_AWAY = 1001  # server shutdown
-    POLICY = 1008
-    TOO_BIG = 1009
-    PROTOCOL_ERROR = 4002
-    AUTH_FAILED = 4003
-    HELLO_TIMEOUT = 4004
-    RATE_LIMITED = 4008
-    REPLACED = 4009  # the same player connected again with their reconnect token
-    ROOM_CLOSED = 4010
 
 
 class _Msg(BaseModel):
@@ -116,15 +78,6 @@ CLIENT_MESSAGE: TypeAdapter[ClientMessage] = TypeAdapter(ClientMessage)
 KNOWN_TYPES = frozenset({"hello", "pose", "target", "reset_done", "ping", "bye"})
 
 
-class ProtocolError(Exception):
-    """A client message that cannot be used; ``code`` goes into the ``error`` reply."""
-
-    def __init__(self, code: ErrorCode, message: str) -> None:
-        super().__init__(message)
-        self.code = code
-        self.message = message
-
-
 def parse_client_message(raw: str | bytes) -> ClientMessage:
     """Parse one frame; raises :class:`ProtocolError` naming what is wrong."""
     try:
@@ -148,12 +101,3 @@ def _describe(exc: ValidationError) -> str:
         where = ".".join(str(p) for p in err["loc"]) or "message"
         parts.append(f"{where}: {err['msg']}")
     return "; ".join(parts)
-
-
-def dumps(message: dict[str, Any]) -> str:
-    """Serialise a server message (orjson, as text for a WebSocket text frame)."""
-    return orjson.dumps(message).decode()
-
-
-def error(code: ErrorCode, message: str) -> dict[str, Any]:
-    return {"type": "error", "code": code.value, "message": message}

@@ -7,7 +7,9 @@ connection in the calling thread (WAL lets them run beside the writer).
 
 from __future__ import annotations
 
+import os
 import queue
+import secrets
 import sqlite3
 import threading
 from collections.abc import Callable, Iterator
@@ -251,3 +253,18 @@ def _room_row(r: sqlite3.Row) -> dict[str, Any]:
         "created": r["created"],
         "ended": r["ended"],
     }
+
+
+def load_or_create_secret(data_dir: Path) -> bytes:
+    """The signing secret kept in ``data_dir/secret.key``, generated on first start."""
+    path = data_dir / "secret.key"
+    if path.exists():
+        secret = path.read_bytes()
+        if len(secret) >= 32:
+            return secret
+    data_dir.mkdir(parents=True, exist_ok=True)
+    secret = secrets.token_bytes(32)
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+    with os.fdopen(fd, "wb") as fh:
+        fh.write(secret)
+    return secret

@@ -2,7 +2,7 @@
 
 A token is ``base64url(room_id.player_id.expires_ms.nonce).base64url(hmac_sha256)``. The
 signature proves the server issued it; the room remembers redeemed nonces so a token works
-once. Reconnect tokens are random secrets held by the room itself.
+once. Pure: the secret, the nonces and the clock come from the caller.
 """
 
 from __future__ import annotations
@@ -10,27 +10,10 @@ from __future__ import annotations
 import base64
 import hashlib
 import hmac
-import os
-import secrets
+from collections.abc import Callable
 from dataclasses import dataclass
-from pathlib import Path
 
-from server.protocol import ErrorCode, ProtocolError
-
-
-def load_or_create_secret(data_dir: Path) -> bytes:
-    """The signing secret kept in ``data_dir/secret.key``, generated on first start."""
-    path = data_dir / "secret.key"
-    if path.exists():
-        secret = path.read_bytes()
-        if len(secret) >= 32:
-            return secret
-    data_dir.mkdir(parents=True, exist_ok=True)
-    secret = secrets.token_bytes(32)
-    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
-    with os.fdopen(fd, "wb") as fh:
-        fh.write(secret)
-    return secret
+from server.errors import ErrorCode, ProtocolError
 
 
 def _b64(data: bytes) -> str:
@@ -45,16 +28,19 @@ def _unb64(text: str) -> bytes:
 class SeatClaim:
     room_id: str
     player_id: str
-    expires: float
     nonce: str
 
 
 class SeatSigner:
-    def __init__(self, secret: bytes) -> None:
+    """Issues and checks seat tokens; ``nonces`` makes the single-use part (the shell
+    passes a CSPRNG, tests a counter), so this module reads no randomness itself."""
+
+    def __init__(self, secret: bytes, nonces: Callable[[], str]) -> None:
         self._secret = secret
+        self._nonces = nonces
 
     def issue(self, room_id: str, player_id: str, expires: float) -> str:
-        nonce = secrets.token_hex(8)
+        nonce = self._nonces()
         payload = f"{room_id}.{player_id}.{int(expires * 1000)}.{nonce}".encode()
         sig = hmac.new(self._secret, payload, hashlib.sha256).digest()
         return f"{_b64(payload)}.{_b64(sig)}"
@@ -77,4 +63,4 @@ class SeatSigner:
             raise ProtocolError(ErrorCode.WRONG_ROOM, "the seat token is for another room")
         if now > expires:
             raise ProtocolError(ErrorCode.TOKEN_EXPIRED, "the seat token has expired")
-        return SeatClaim(t_room, t_player, expires, nonce)
+        return SeatClaim(t_room, t_player, nonce)

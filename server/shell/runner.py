@@ -8,8 +8,8 @@ from typing import Any
 import uvicorn
 from fastapi import FastAPI
 
-from server.app import create_app
-from server.settings import Settings
+from server.shell.app import create_app
+from server.shell.settings import Settings
 
 
 def uvicorn_options(settings: Settings) -> dict[str, Any]:

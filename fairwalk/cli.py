@@ -42,8 +42,8 @@ def _demo(_: argparse.Namespace) -> int:
 
 def _serve(args: argparse.Namespace) -> int:
     """Run the room service on uvicorn (settings: flags, else FAIRWALK_* variables)."""
-    from server.runner import make_server
-    from server.settings import Settings
+    from server.shell.runner import make_server
+    from server.shell.settings import Settings
 
     settings = Settings.from_env(host=args.host, port=args.port, data_dir=args.data_dir)
     print(f"FairWalk on http://{settings.host}:{settings.port} (data in {settings.data_dir})")
@@ -82,7 +82,10 @@ def _bots(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from fairwalk import __version__
+
     parser = argparse.ArgumentParser(prog="fairwalk", description=__doc__)
+    parser.add_argument("--version", action="version", version=f"fairwalk {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
     bots = sub.add_parser("bots", help="load-test a server on this machine with bot headsets")
     bots.add_argument("--server", default="http://127.0.0.1:8000")
@@ -114,8 +117,18 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    from clients.errors import ClientError
+    from experiments.errors import ExperimentError
+    from rdw_core.errors import RdwError
+    from rdw_sim.errors import SimError
+    from server.errors import ServerError
+
     args = build_parser().parse_args(argv)
-    return int(args.run(args))
+    try:
+        return int(args.run(args))
+    except (ClientError, ExperimentError, RdwError, SimError, ServerError) as exc:
+        print(f"fairwalk {args.command}: {exc}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

@@ -5,7 +5,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
-from rdw_core.controller import UserState
+from rdw_core.controller import Decision, UserState
+from server.room.messages import ServerMessage
+from server.room.methods import RoomMethod
 
 
 @dataclass(frozen=True)
@@ -13,7 +15,7 @@ class Send:
     """Send ``message`` to each connected player in ``to``."""
 
     to: tuple[str, ...]
-    message: dict[str, Any]
+    message: ServerMessage
 
 
 @dataclass(frozen=True)
@@ -27,19 +29,29 @@ class Log:
 
 @dataclass(frozen=True)
 class DecideReset:
-    """Run the controller for common reset ``reset_id`` (off the event loop)."""
+    """Run the room's method for common reset ``reset_id``; the shell runs :meth:`run`
+    off the event loop and hands the result to ``Room.apply_reset_decisions``."""
 
     reset_id: int
     users: tuple[UserState, ...]
+    method: RoomMethod
+
+    def run(self) -> list[Decision]:
+        return self.method.on_common_reset(self.users)
 
 
 @dataclass(frozen=True)
 class DecideSegment:
-    """Run the controller for a player's new walk segment (off the event loop)."""
+    """Run the room's method for a player's new walk segment (off the event loop); the
+    result goes to ``Room.apply_segment_decision``."""
 
     player_id: str
     segment: int
     user: UserState
+    method: RoomMethod
+
+    def run(self) -> Decision:
+        return self.method.on_segment_start(self.user)
 
 
 @dataclass(frozen=True)

@@ -15,30 +15,24 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any
 
+import orjson
 from starlette.websockets import WebSocket, WebSocketDisconnect, WebSocketState
 
-from rdw_core.errors import RdwError
 from rdw_core.params import ControllerParams
 from rdw_core.skeleton import SkeletonTable, table_key
 from rdw_core.space import PhysicalSpace
-from server.connection import Connection
-from server.decisions import decide_reset, decide_segment
-from server.effects import Close, DecideReset, DecideSegment, Effect, Log, Send
-from server.metrics import Metrics
-from server.protocol import (
-    PROTOCOL_VERSION,
-    CloseCode,
-    ErrorCode,
-    Hello,
-    ProtocolError,
-    dumps,
-    error,
-    parse_client_message,
-)
-from server.room import Room, RoomConfig
-from server.settings import Settings
-from server.store import Store
-from server.tokens import SeatSigner, load_or_create_secret
+from server.errors import CloseCode, ErrorCode, ProtocolError, RoomError
+from server.room.effects import Close, DecideReset, DecideSegment, Effect, Log, Send
+from server.room.handshake import close_code, open_session
+from server.room.messages import Error, encode
+from server.room.protocol import parse_client_message
+from server.room.room import Room
+from server.room.state import RoomConfig
+from server.room.tokens import SeatSigner
+from server.shell.connection import Connection
+from server.shell.metrics import Metrics
+from server.shell.settings import Settings
+from server.shell.store import Store, load_or_create_secret
 
 log = logging.getLogger("fairwalk")
 
@@ -75,7 +69,9 @@ class Service:
         self.store = Store(
             settings.data_dir / "fairwalk.sqlite3", batch_interval=settings.log_batch_interval
         )
-        self.signer = SeatSigner(load_or_create_secret(settings.data_dir))
+        self.signer = SeatSigner(
+            load_or_create_secret(settings.data_dir), lambda: secrets.token_hex(8)
+        )
         self.rooms: dict[str, LiveRoom] = {}
         self.metrics = Metrics()
         self.tables: dict[str, SkeletonTable] = {}
@@ -141,7 +137,7 @@ class Service:
         """The skeleton table of a stored space for ``params`` (built once, then cached)."""
         row = self.store.space(space_id)
         if row is None:
-            raise KeyError(space_id)
+            raise RoomError(f"no space {space_id}")
         space = PhysicalSpace.from_dict(row["layout"], buffer=params.buffer)
         key = table_key(space, params)
         table = self.tables.get(key)
@@ -179,20 +175,22 @@ class Service:
             pose_log_hz=self.settings.pose_log_hz,
         )
         now = self.now()
+        seed = secrets.randbits(63)
         room = Room(
             room_id,
+            tokens=lambda: secrets.token_urlsafe(24),
             method=method,
             max_players=max_players,
             target_mode=target_mode,
             params=params,
             config=room_config,
-            seed=secrets.randbits(63),
-            now=now,
+            seed=seed,
         )
         live = LiveRoom(room)
         self.rooms[room_id] = live
         self.store.put_room(room_id, config, "live", now)
-        self._log(live, Log("room_created", None, config), now)
+        # The seed goes into the log, so a study can replay the room's random targets.
+        self._log(live, Log("room_created", None, {**config, "seed": seed}), now)
         return live
 
     def close_room(self, room_id: str) -> None:
@@ -208,8 +206,8 @@ class Service:
         for eff in effects:
             match eff:
                 case Send(to=to, message=message):
-                    text = dumps(message)
-                    if message["type"] == "error":
+                    text = encode(message)
+                    if isinstance(message, Error):
                         self.metrics.errors_sent += 1
                     for pid in to:
                         conn = live.conns.get(pid)
@@ -258,16 +256,12 @@ class Service:
 
     async def _decide_reset(self, live: LiveRoom, eff: DecideReset) -> None:
         room = live.room
-        decisions = await self._off_loop(
-            "reset", decide_reset, room.method, room.controller, eff.users
-        )
+        decisions = await self._off_loop("reset", eff.run)
         self.dispatch(live, room.apply_reset_decisions(eff.reset_id, decisions, self.now()))
 
     async def _decide_segment(self, live: LiveRoom, eff: DecideSegment) -> None:
         room = live.room
-        decision = await self._off_loop(
-            "segment", decide_segment, room.method, room.controller, eff.user
-        )
+        decision = await self._off_loop("segment", eff.run)
         self.dispatch(
             live, room.apply_segment_decision(eff.player_id, eff.segment, decision, self.now())
         )
@@ -281,14 +275,14 @@ class Service:
             while True:
                 live = self.rooms.get(room_id)
                 if live is None:
-                    await websocket.send_text(dumps({"type": "closed", "room_id": room_id}))
+                    await websocket.send_text(encode_json({"type": "closed", "room_id": room_id}))
                     await websocket.close(CloseCode.ROOM_CLOSED)
                     return
                 snapshot = live.room.snapshot()
                 snapshot["type"] = "snapshot"
                 snapshot["server_time"] = self.now()
                 # A spectator that stops reading only stalls its own task, never a room.
-                await asyncio.wait_for(websocket.send_text(dumps(snapshot)), 5.0)
+                await asyncio.wait_for(websocket.send_text(encode_json(snapshot)), 5.0)
                 await asyncio.sleep(interval)
         except (WebSocketDisconnect, RuntimeError, TimeoutError, OSError):
             return
@@ -315,31 +309,12 @@ class Service:
             return
         except WebSocketDisconnect:
             return
+        if raw is None:
+            return
         try:
-            if raw is None:
-                return
-            hello = parse_client_message(raw)
-            if not isinstance(hello, Hello):
-                raise ProtocolError(ErrorCode.HELLO_REQUIRED, "the first message must be hello")
-            if hello.protocol != PROTOCOL_VERSION:
-                raise ProtocolError(
-                    ErrorCode.UNSUPPORTED_PROTOCOL,
-                    f"protocol {hello.protocol} is not supported; use {PROTOCOL_VERSION}",
-                )
-            now = self.now()
-            if hello.seat_token:
-                claim = self.signer.verify(hello.seat_token, room_id, now)
-                player_id = claim.player_id
-                effects = live.room.connect(player_id, claim.nonce, now)
-            elif hello.reconnect_token:
-                player_id, effects = live.room.reconnect(hello.reconnect_token, now)
-            else:
-                raise ProtocolError(
-                    ErrorCode.BAD_TOKEN, "hello needs a seat_token or reconnect_token"
-                )
+            player_id, effects = open_session(live.room, raw, self.signer, self.now())
         except ProtocolError as exc:
-            code = CloseCode.AUTH_FAILED if exc.code in _AUTH_CODES else CloseCode.PROTOCOL_ERROR
-            await _refuse(websocket, exc.code, exc.message, code)
+            await _refuse(websocket, exc.code, exc.message, close_code(exc))
             return
         old = live.conns.get(player_id)
         conn = Connection(websocket, player_id, self.settings.outgoing_queue)
@@ -361,7 +336,7 @@ class Service:
 
     def _send_error(self, conn: Connection, code: ErrorCode, message: str) -> None:
         """An ``error`` straight from the shell (not from a room), counted like the others."""
-        conn.push(dumps(error(code, message)))
+        conn.push(encode(Error(code=code, message=message)))
         self.metrics.errors_sent += 1
 
     async def _pump(self, live: LiveRoom, conn: Connection) -> None:
@@ -419,14 +394,6 @@ class Service:
             self.dispatch(live, effects)
 
 
-_AUTH_CODES = {
-    ErrorCode.BAD_TOKEN,
-    ErrorCode.TOKEN_EXPIRED,
-    ErrorCode.TOKEN_REUSED,
-    ErrorCode.WRONG_ROOM,
-}
-
-
 async def _receive_frame(ws: WebSocket) -> str | bytes | None:
     message = await ws.receive()
     if message["type"] == "websocket.disconnect":
@@ -441,22 +408,9 @@ async def _receive_frame(ws: WebSocket) -> str | bytes | None:
 async def _refuse(ws: WebSocket, code: ErrorCode, message: str, close: int) -> None:
     with contextlib.suppress(Exception):
         if ws.application_state is WebSocketState.CONNECTED:
-            await ws.send_text(dumps(error(code, message)))
+            await ws.send_text(encode(Error(code=code, message=message)))
             await ws.close(close)
 
 
-def build_space(body: dict[str, Any], params: ControllerParams) -> PhysicalSpace:
-    """A space from the upload body: metres, or a WebXR ``bounds_geometry`` list."""
-    if "bounds_geometry" in body and body["bounds_geometry"] is not None:
-        pts = body["bounds_geometry"]
-        if not isinstance(pts, list) or not all(isinstance(p, dict) for p in pts):
-            raise RdwError("bounds_geometry must be a list of {x, z} points")
-        try:
-            # WebXR floor (x, z) with -z forward maps to our right-handed (x, y) = (x, -z).
-            boundary = [(float(p["x"]), -float(p["z"])) for p in pts]
-        except (KeyError, TypeError, ValueError):
-            raise RdwError("every bounds_geometry point needs numeric x and z") from None
-        return PhysicalSpace(
-            boundary, body.get("obstacles") or (), name=body.get("name") or "", buffer=params.buffer
-        )
-    return PhysicalSpace.from_dict(body, buffer=params.buffer)
+def encode_json(data: dict[str, Any]) -> str:
+    return orjson.dumps(data).decode()

@@ -1,0 +1,47 @@
+"""The one JSON-over-HTTP helper the bots, the benchmarks and the tests share (urllib:
+blocking, so async code runs it in a thread)."""
+
+from __future__ import annotations
+
+import json
+import urllib.error
+import urllib.request
+from typing import Any
+
+from clients.errors import HttpError
+
+
+def request(
+    method: str,
+    url: str,
+    body: Any = None,
+    *,
+    headers: dict[str, str] | None = None,
+    timeout: float = 10.0,
+) -> tuple[int, Any]:
+    """``(status, body)``; the body is parsed JSON, or text where it is not JSON."""
+    data = None if body is None else json.dumps(body).encode()
+    req = urllib.request.Request(
+        url,
+        data=data,
+        method=method,
+        headers={"Content-Type": "application/json", **(headers or {})},
+    )
+    try:
+        with urllib.request.urlopen(req, timeout=timeout) as r:
+            raw, status = r.read(), r.status
+    except urllib.error.HTTPError as exc:
+        raw, status = exc.read(), exc.code
+    text = raw.decode()
+    try:
+        return status, json.loads(text) if text else None
+    except json.JSONDecodeError:
+        return status, text
+
+
+def call(method: str, url: str, body: Any = None, *, timeout: float = 10.0) -> Any:
+    """The parsed body of a successful call; :class:`HttpError` for any other status."""
+    status, parsed = request(method, url, body, timeout=timeout)
+    if not 200 <= status < 300:
+        raise HttpError(method, url, status, parsed)
+    return parsed

@@ -1,0 +1,5 @@
+import sys
+
+from fairwalk.cli import main
+
+sys.exit(main())

@@ -1,0 +1,112 @@
+"""What the server sends, as typed models: one class per message ``type``.
+
+The room builds these; the shell serialises them with :func:`encode`. The published
+schema is generated from the same models, so code and schema cannot disagree.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict
+
+from server.errors import ErrorCode
+
+
+class _Out(BaseModel):
+    model_config = ConfigDict(frozen=True)
+
+
+class XY(_Out):
+    x: float
+    y: float
+
+
+class PlayerInfo(_Out):
+    player_id: str
+    name: str
+    connected: bool
+
+
+class Welcome(_Out):
+    type: Literal["welcome"] = "welcome"
+    protocol: int
+    room_id: str
+    player_id: str
+    reconnect_token: str
+    space: dict[str, Any]  # {"id", "name", "boundary", "obstacles"}
+    params: dict[str, Any]
+    method: str
+    target_mode: str
+    server_time: float
+    players: list[PlayerInfo]
+    reset_open: int | None
+    segment: int
+
+
+class PlayerJoined(_Out):
+    type: Literal["player_joined"] = "player_joined"
+    player_id: str
+    name: str
+
+
+class PlayerLeft(_Out):
+    type: Literal["player_left"] = "player_left"
+    player_id: str
+    reason: str
+
+
+class Gains(_Out):
+    type: Literal["gains"] = "gains"
+    segment: int
+    curvature: float
+    translation: float
+    rotation: float = 1.0
+
+
+class Target(_Out):
+    type: Literal["target"] = "target"
+    x: float
+    y: float
+
+
+class ResetCause(_Out):
+    player_id: str
+    reason: Literal["boundary"] = "boundary"
+
+
+class Reset(_Out):
+    type: Literal["reset"] = "reset"
+    reset_id: int
+    heading: float
+    position: XY
+    cause: ResetCause
+    server_time: float
+
+
+class Resume(_Out):
+    type: Literal["resume"] = "resume"
+    reset_id: int
+    server_time: float
+    missing: list[str]
+    missed: bool = False
+
+
+class Pong(_Out):
+    type: Literal["pong"] = "pong"
+    t: float
+    server_time: float
+
+
+class Error(_Out):
+    type: Literal["error"] = "error"
+    code: ErrorCode
+    message: str
+
+
+ServerMessage = Welcome | PlayerJoined | PlayerLeft | Gains | Target | Reset | Resume | Pong | Error
+
+
+def encode(message: ServerMessage) -> str:
+    """The text of a WebSocket frame for ``message``."""
+    return message.model_dump_json()

@@ -1,0 +1,160 @@
+"""Poses in: the physical and virtual pose of a player, their targets and walk segments.
+
+A segment starts when a player with a target faces it (within ``facing_tolerance``) and
+walks (at ``walking_speed`` or faster); it ends at the target, at a new target, or at a
+common reset. A pose also checks the reset rule, a little ahead of the player.
+"""
+
+from __future__ import annotations
+
+import math
+
+import shapely
+
+from rdw_core.controller import Decision
+from rdw_sim.walker import random_turn_target
+from server.errors import ErrorCode, ProtocolError
+from server.room import resets, views
+from server.room.effects import DecideSegment, Effect, Log, Send
+from server.room.protocol import Pose
+from server.room.state import Phase, Player, RoomState
+
+
+def on_pose(room: RoomState, player: Player, pose: Pose, now: float) -> list[Effect]:
+    m = player.motion
+    if pose.seq <= m.seq:
+        raise ProtocolError(
+            ErrorCode.SEQ_BACKWARDS, f"pose seq {pose.seq} is not after the last one ({m.seq})"
+        )
+    px, py, ph = pose.physical.x, pose.physical.y, pose.physical.heading
+    space = player.table.space
+    inside = bool(space.clearance(room.params.buffer).inside(px, py))
+    if not inside:
+        gap = shapely.distance(space.walkable, shapely.Point(px, py))
+        if gap > room.config.pose_tolerance:
+            raise ProtocolError(
+                ErrorCode.POSE_OUTSIDE_SPACE,
+                f"physical position ({px:.2f}, {py:.2f}) is {gap:.2f} m outside the space",
+            )
+    m.seq = pose.seq
+    dt = now - m.last_time if m.has_pose else 0.0
+    _track_physical(player, (px, py, ph), dt)
+    if player.phase is not Phase.RESETTING:  # else the virtual pose stays frozen
+        _track_virtual(player, (pose.virtual.x, pose.virtual.y, pose.virtual.heading), dt)
+    m.has_pose = True
+    m.last_time = now
+    effects: list[Effect] = []
+    if now - m.last_log >= 1.0 / room.config.pose_log_hz:
+        m.last_log = now
+        data = {"seq": pose.seq, "physical": [px, py, ph], "virtual": list(m.virt)}
+        effects.append(Log("pose", player.player_id, data))
+    if player.phase is Phase.RESETTING:
+        return effects
+    effects += _check_target(room, player, now)
+    if room.reset is None and _due(room, player, inside):
+        effects += resets.start(room, player, now)
+    elif player.phase is Phase.IDLE and _starts_segment(room, player):
+        effects += _start_segment(room, player, now)
+    return effects
+
+
+def _track_physical(player: Player, phys: tuple[float, float, float], dt: float) -> None:
+    m = player.motion
+    if m.has_pose and dt > 1e-3:
+        m.interval = 0.9 * m.interval + 0.1 * min(dt, 0.5)
+        a = min(1.0, dt / 0.1)  # smooth over about 0.1 s whatever the pose rate
+        ox, oy, _ = m.phys
+        vx, vy = (phys[0] - ox) / dt, (phys[1] - oy) / dt
+        m.phys_velocity = (
+            (1 - a) * m.phys_velocity[0] + a * vx,
+            (1 - a) * m.phys_velocity[1] + a * vy,
+        )
+    m.phys = phys
+
+
+def _track_virtual(player: Player, virt: tuple[float, float, float], dt: float) -> None:
+    m = player.motion
+    step = math.hypot(virt[0] - m.virt[0], virt[1] - m.virt[1]) if m.has_pose else 0.0
+    if dt > 1e-3:
+        a = min(1.0, dt / 0.1)
+        m.virt_speed = (1 - a) * m.virt_speed + a * step / dt
+    m.virt = virt
+    player.virtual_distance += step
+    if player.phase is Phase.WALKING:
+        player.segment.distance += step
+
+
+def _due(room: RoomState, player: Player, inside: bool) -> bool:
+    """Due now, or within the time a reset message needs to reach the player."""
+    clearance = player.table.space.clearance(room.params.buffer)
+    m = player.motion
+    x, y, h = m.phys
+    if clearance.reset_due_one(x, y, h, inside):
+        return True
+    # Half the round trip for the reset to arrive, plus one pose interval of lateness.
+    lead = min(0.5, player.rtt / 2 + m.interval)
+    vx, vy = m.phys_velocity
+    if vx == 0.0 and vy == 0.0:
+        return False
+    return clearance.reset_due_one(x + vx * lead, y + vy * lead, h)
+
+
+def _starts_segment(room: RoomState, player: Player) -> bool:
+    if player.target is None or player.motion.virt_speed < room.config.walking_speed:
+        return False
+    vx, vy, vh = player.motion.virt
+    bearing = math.atan2(player.target[1] - vy, player.target[0] - vx)
+    off = abs(math.remainder(bearing - vh, 2 * math.pi))
+    return off <= room.config.facing_tolerance
+
+
+def _start_segment(room: RoomState, player: Player, now: float) -> list[Effect]:
+    player.phase = Phase.WALKING
+    s = player.segment
+    s.number += 1
+    s.started = now
+    s.distance = 0.0
+    return [DecideSegment(player.player_id, s.number, player.user_state(), room.method)]
+
+
+def apply_segment_decision(
+    room: RoomState, player_id: str, segment: int, decision: Decision
+) -> list[Effect]:
+    player = room.players.get(player_id)
+    if player is None or player.segment.number != segment or player.phase is not Phase.WALKING:
+        return []  # superseded by a reset or a new target while it was computed
+    s = player.segment
+    s.curvature = decision.curvature
+    s.translation = decision.translation_gain
+    s.destination = decision.destination
+    msg = views.gains(player)
+    return [Send((player_id,), msg), Log("gains", player_id, msg.model_dump())]
+
+
+def _check_target(room: RoomState, player: Player, now: float) -> list[Effect]:
+    if player.target is None:
+        return []
+    vx, vy, vh = player.motion.virt
+    if math.hypot(player.target[0] - vx, player.target[1] - vy) > room.config.target_reached:
+        return []
+    effects: list[Effect] = [
+        Log("target_reached", player.player_id, {"target": list(player.target)})
+    ]
+    resets.end_segment(room, player, now)
+    player.target = None
+    if room.target_mode == "random":
+        player.target = random_turn_target(room.rng, vx, vy, vh)
+        effects.append(Send((player.player_id,), views.target(player)))
+        effects.append(Log("target", player.player_id, {"target": list(player.target)}))
+    return effects
+
+
+def on_target(
+    room: RoomState, player: Player, target: tuple[float, float], now: float
+) -> list[Effect]:
+    if room.target_mode != "client":
+        raise ProtocolError(ErrorCode.TARGET_NOT_ALLOWED, "this room sets targets itself")
+    player.target = target
+    if player.phase is Phase.WALKING:
+        resets.end_segment(room, player, now)
+    return [Log("target", player.player_id, {"target": list(target)})]

@@ -1,0 +1,1 @@
+"""The asyncio/HTTP shell: uvicorn, FastAPI routes, sockets, the store and the clock."""

@@ -1,0 +1,52 @@
+"""Health, metrics and the pages (plain ES modules, no build step)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated, Any
+
+from fastapi import APIRouter, Depends, FastAPI
+from fastapi.responses import FileResponse, PlainTextResponse
+from fastapi.staticfiles import StaticFiles
+
+from server.shell.deps import service
+from server.shell.service import Service
+
+STATIC = Path(__file__).parent.parent / "static"
+router = APIRouter()
+ServiceDep = Annotated[Service, Depends(service)]
+
+
+@router.get("/healthz")
+async def healthz(svc: ServiceDep) -> dict[str, Any]:
+    return {
+        "status": "ok",
+        "rooms": len(svc.rooms),
+        "interrupted_at_start": svc.interrupted_at_start,
+    }
+
+
+@router.get("/metrics", response_class=PlainTextResponse)
+async def metrics(svc: ServiceDep) -> str:
+    players = sum(len(r.room.players) for r in svc.rooms.values())
+    connected = sum(len(r.conns) for r in svc.rooms.values())
+    return svc.metrics.render(len(svc.rooms), players, connected)
+
+
+@router.get("/", include_in_schema=False)
+async def dashboard() -> FileResponse:
+    return FileResponse(STATIC / "dashboard.html")
+
+
+@router.get("/spaces/new", include_in_schema=False)
+async def editor() -> FileResponse:
+    return FileResponse(STATIC / "editor.html")
+
+
+@router.get("/play", include_in_schema=False)
+async def play() -> FileResponse:
+    return FileResponse(STATIC / "play.html")
+
+
+def mount_static(app: FastAPI) -> None:
+    app.mount("/static", StaticFiles(directory=STATIC), name="static")

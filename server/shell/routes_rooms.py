@@ -1,0 +1,182 @@
+"""``/v1/rooms``: create, list, read, seat, delete, export events; the two WebSockets."""
+
+from __future__ import annotations
+
+import asyncio
+import csv
+import io
+import secrets
+from collections.abc import Iterator
+from typing import Annotated, Any, Literal
+
+import orjson
+from fastapi import APIRouter, Depends, HTTPException, Query, Request, Response, WebSocket
+from fastapi.responses import StreamingResponse
+from pydantic import BaseModel, Field
+
+from rdw_core.errors import RdwError
+from rdw_core.params import ControllerParams
+from server.errors import RoomError
+from server.room.methods import METHODS
+from server.room.views import params_dict
+from server.shell.deps import admin, finite, service
+from server.shell.service import Service
+
+router = APIRouter(prefix="/v1/rooms")
+ServiceDep = Annotated[Service, Depends(service)]
+
+
+class RoomIn(BaseModel):
+    method: str = "bottleneck"
+    max_players: Annotated[int, Field(ge=1, le=16)] = 4
+    target_mode: Literal["client", "random"] = "client"
+    params: dict[str, Any] = Field(default_factory=dict)
+
+
+class SeatIn(BaseModel):
+    name: Annotated[str, Field(min_length=1, max_length=64)]
+    space_id: Annotated[str, Field(min_length=1, max_length=64)]
+    speed: Annotated[float, Field(ge=0.2, le=3.0)] | None = None
+
+
+@router.post("", status_code=201)
+async def create_room(body: RoomIn, svc: ServiceDep) -> dict[str, Any]:
+    if body.method not in METHODS:
+        raise HTTPException(
+            422, f"unknown method {body.method!r}; the service runs {', '.join(METHODS)}"
+        )
+    try:
+        params = ControllerParams(**body.params)
+    except (RdwError, TypeError) as exc:
+        raise HTTPException(422, f"bad params: {exc}") from None
+    config = {
+        "method": body.method,
+        "max_players": body.max_players,
+        "target_mode": body.target_mode,
+        "params": params_dict(params),
+    }
+    live = svc.create_room(
+        method=body.method,
+        max_players=body.max_players,
+        target_mode=body.target_mode,
+        params=params,
+        config=config,
+    )
+    return live.room.snapshot()
+
+
+@router.get("")
+async def list_rooms(svc: ServiceDep) -> list[dict[str, Any]]:
+    stored = await asyncio.to_thread(svc.store.rooms)
+    out = []
+    for row in stored:
+        live = svc.rooms.get(row["id"])
+        if live is not None:
+            snap = live.room.snapshot()
+            out.append({**snap, "players": len(snap["players"])})
+        else:
+            out.append(
+                {
+                    "id": row["id"],
+                    "method": row["method"],
+                    "state": row["state"],
+                    "players": 0,
+                    "common_resets": None,
+                }
+            )
+    return out
+
+
+@router.get("/{room_id}")
+async def get_room(room_id: str, svc: ServiceDep) -> dict[str, Any]:
+    live = svc.rooms.get(room_id)
+    if live is not None:
+        snapshot: dict[str, Any] = finite(live.room.snapshot())
+        return snapshot
+    row = await asyncio.to_thread(svc.store.room, room_id)
+    if row is None:
+        raise HTTPException(404, f"no room {room_id}")
+    return row
+
+
+@router.post("/{room_id}/seats", status_code=201)
+async def reserve_seat(
+    room_id: str, body: SeatIn, request: Request, svc: ServiceDep
+) -> dict[str, Any]:
+    live = svc.rooms.get(room_id)
+    if live is None:
+        raise HTTPException(404, f"no live room {room_id}")
+    try:
+        table = await asyncio.to_thread(svc.table_for, body.space_id, live.room.params)
+    except RoomError:
+        raise HTTPException(404, f"no space {body.space_id}") from None
+    except RdwError as exc:
+        raise HTTPException(422, f"space {body.space_id} does not fit this room: {exc}") from None
+    player_id = "pl_" + secrets.token_hex(6)
+    now = svc.now()
+    try:
+        effects = live.room.reserve_seat(
+            player_id, body.name, body.space_id, table, now, body.speed
+        )
+    except RoomError as exc:
+        raise HTTPException(409, str(exc)) from None
+    svc.dispatch(live, effects)
+    settings = svc.settings
+    token = svc.signer.issue(room_id, player_id, now + settings.seat_ttl)
+    base = settings.public_url or str(request.base_url)
+    ws_base = base.replace("https://", "wss://").replace("http://", "ws://").rstrip("/")
+    return {
+        "player_id": player_id,
+        "seat_token": token,
+        "ws_url": f"{ws_base}/v1/rooms/{room_id}/ws",
+        "expires_in": settings.seat_ttl,
+    }
+
+
+@router.delete("/{room_id}", status_code=204, dependencies=[Depends(admin)])
+async def delete_room(room_id: str, svc: ServiceDep) -> Response:
+    if room_id not in svc.rooms:
+        raise HTTPException(404, f"no live room {room_id}")
+    svc.close_room(room_id)
+    return Response(status_code=204)
+
+
+@router.get("/{room_id}/events")
+async def room_events(
+    room_id: str, svc: ServiceDep, format: Literal["jsonl", "csv"] = Query("jsonl")
+) -> Response:
+    if room_id not in svc.rooms and await asyncio.to_thread(svc.store.room, room_id) is None:
+        raise HTTPException(404, f"no room {room_id}")
+    await asyncio.to_thread(svc.store.flush)
+    events = await asyncio.to_thread(lambda: list(svc.store.events(room_id)))
+    if format == "csv":
+        return StreamingResponse(_csv(events), media_type="text/csv")
+    body = b"".join(orjson.dumps(e) + b"\n" for e in events)
+    return Response(body, media_type="application/x-ndjson")
+
+
+@router.websocket("/{room_id}/ws")
+async def player_socket(websocket: WebSocket, room_id: str) -> None:
+    await websocket.app.state.service.session(websocket, room_id)
+
+
+@router.websocket("/{room_id}/spectate")
+async def spectator_socket(websocket: WebSocket, room_id: str) -> None:
+    await websocket.app.state.service.spectate(websocket, room_id)
+
+
+def _csv(events: list[dict[str, Any]]) -> Iterator[str]:
+    buf = io.StringIO()
+    writer = csv.writer(buf)
+    writer.writerow(["seq", "t", "kind", "player_id", "data"])
+    for e in events:
+        writer.writerow(
+            [
+                e["seq"],
+                f"{e['t']:.6f}",
+                e["kind"],
+                e["player_id"] or "",
+                orjson.dumps(e["data"]).decode(),
+            ]
+        )
+    yield buf.getvalue()
