@@ -38,9 +38,9 @@ def cpu_seconds(pid: int) -> float:
 def main() -> None:
     if hasattr(os, "sched_setaffinity") and (os.cpu_count() or 1) > 1:
         os.sched_setaffinity(0, {1})
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
     with tempfile.TemporaryDirectory() as data:
         env = {**os.environ, "FAIRWALK_DATA_DIR": data}
         server = subprocess.Popen(

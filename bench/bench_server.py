@@ -18,6 +18,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -74,7 +75,7 @@ def pose(seq: int) -> str:
 
 
 async def load(
-    urls: list[str], hellos: list[str | None], ping_url: str, ping_hello: str | None
+    urls: list[str], hellos: Sequence[str | None], ping_url: str, ping_hello: str | None
 ) -> tuple[float, list[float]]:
     stop = time.monotonic() + DURATION
     sent = [0] * len(urls)
@@ -88,8 +89,9 @@ async def load(
 
     async def streamer(i: int) -> float:
         async with websockets.connect(urls[i], compression=None, max_queue=None) as ws:
-            if hellos[i]:
-                await ws.send(hellos[i])
+            hello = hellos[i]
+            if hello is not None:
+                await ws.send(hello)
                 await ws.recv()
             reader = asyncio.create_task(drain(ws))
             seq = 0
@@ -128,9 +130,10 @@ async def load(
         return rtts
 
     t0 = time.monotonic()
-    results = await asyncio.gather(pinger(), *(streamer(i) for i in range(len(urls))))
-    rtts = results[0]
-    end = max(results[1:])
+    rtts_task = asyncio.ensure_future(pinger())
+    ends = await asyncio.gather(*(streamer(i) for i in range(len(urls))))
+    rtts = await rtts_task
+    end = max(ends)
     return sum(sent) / (end - t0), rtts
 
 

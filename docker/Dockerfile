@@ -3,7 +3,10 @@
 FROM python:3.11-slim
 WORKDIR /app
 COPY pyproject.toml README.md ./
+COPY fairwalk ./fairwalk
 COPY rdw_core ./rdw_core
+COPY rdw_sim ./rdw_sim
+COPY experiments ./experiments
 COPY server ./server
 COPY clients ./clients
 RUN pip install --no-cache-dir .

@@ -20,6 +20,7 @@ import numpy as np
 from experiments.configs import Configuration
 from rdw_core.params import ControllerParams
 from rdw_sim import SimConfig, TrialResult, simulate
+from rdw_sim.seeding import children
 
 
 @dataclass(frozen=True)
@@ -31,8 +32,8 @@ class JobResult:
 
 
 def trial_seeds(seed: int, config_index: int, trials: int) -> list[np.random.SeedSequence]:
-    per_config = np.random.SeedSequence(seed).spawn(config_index + 1)[config_index]
-    return per_config.spawn(trials)
+    per_config = children(seed, config_index + 1)[config_index]
+    return children(per_config, trials)
 
 
 def _job(args: tuple[Configuration, int, str, int, int, SimConfig]) -> JobResult:

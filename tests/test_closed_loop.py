@@ -24,7 +24,7 @@ def test_bots_in_three_rooms_play_fairly_and_survive_a_drop(tmp_path: Path) -> N
                     for i, sp in enumerate(spaces)]  # fmt: skip
             for b in bots:
                 await b.join()
-            runs = [asyncio.create_task(b.run(9.0)) for b in bots]
+            runs = [asyncio.create_task(b.run(7.0)) for b in bots]
 
             async def drop_mid_reset() -> None:
                 await asyncio.sleep(2.0)

@@ -47,4 +47,4 @@ def test_params_are_frozen_and_keyword_only() -> None:
     with pytest.raises(AttributeError):
         p.k = 3  # type: ignore[misc]
     with pytest.raises(TypeError):
-        ControllerParams(10)  # type: ignore[misc]
+        ControllerParams(10)  # type: ignore[call-arg]

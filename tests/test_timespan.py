@@ -72,7 +72,7 @@ def test_outside_the_room_is_zero() -> None:
 def _random_poses(space: PhysicalSpace, n: int, rng: np.random.Generator) -> np.ndarray:
     region = space.walkable.buffer(-B - 1e-6)
     minx, miny, maxx, maxy = region.bounds
-    out = []
+    out: list[tuple[float, float, float]] = []
     while len(out) < n:
         x, y = rng.uniform(minx, maxx), rng.uniform(miny, maxy)
         if region.contains(shapely.Point(x, y)):

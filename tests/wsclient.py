@@ -92,11 +92,11 @@ class Player:
                 return self.pending.pop(i)
         async with asyncio.timeout(timeout):
             while True:
-                msg = json.loads(await self.ws.recv())
-                self.received.append(msg)
-                if msg["type"] == kind:
-                    return msg
-                self.pending.append(msg)
+                got: dict[str, Any] = json.loads(await self.ws.recv())
+                self.received.append(got)
+                if got["type"] == kind:
+                    return got
+                self.pending.append(got)
 
     async def poll(self) -> None:
         """Take whatever has arrived, without waiting."""

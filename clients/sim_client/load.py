@@ -130,7 +130,11 @@ def summarise(bots: list[tuple[str, Bot]], elapsed: float, raw: bool = False) ->
         "messages_per_s": sum(b.stats.messages_received for _, b in bots) / max(elapsed, 1e-9),
         "ping_ms": _percentiles(rtts),
         "reset_skew_ms": _percentiles(skews),
-        "resets": sum(b.stats.resets for _, b in bots),
+        # Common resets per room (every bot of a room hears the same ones), summed.
+        "resets": sum(
+            len(set().union(*(b.stats.reset_received for b in members)))
+            for members in by_room.values()
+        ),
         "resumes": sum(b.stats.resumes for _, b in bots),
         "errors": dict(errors),
     }

@@ -21,6 +21,7 @@ from server.room.methods import METHODS
 from server.room.views import params_dict
 from server.shell.deps import admin, finite, service
 from server.shell.service import Service
+from server.shell.session import player_session, spectate
 
 router = APIRouter(prefix="/v1/rooms")
 ServiceDep = Annotated[Service, Depends(service)]
@@ -157,12 +158,12 @@ async def room_events(
 
 @router.websocket("/{room_id}/ws")
 async def player_socket(websocket: WebSocket, room_id: str) -> None:
-    await websocket.app.state.service.session(websocket, room_id)
+    await player_session(websocket.app.state.service, websocket, room_id)
 
 
 @router.websocket("/{room_id}/spectate")
 async def spectator_socket(websocket: WebSocket, room_id: str) -> None:
-    await websocket.app.state.service.spectate(websocket, room_id)
+    await spectate(websocket.app.state.service, websocket, room_id)
 
 
 def _csv(events: list[dict[str, Any]]) -> Iterator[str]:

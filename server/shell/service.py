@@ -16,16 +16,13 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import orjson
-from starlette.websockets import WebSocket, WebSocketDisconnect, WebSocketState
 
 from rdw_core.params import ControllerParams
 from rdw_core.skeleton import SkeletonTable, table_key
 from rdw_core.space import PhysicalSpace
-from server.errors import CloseCode, ErrorCode, ProtocolError, RoomError
+from server.errors import CloseCode, ErrorCode, RoomError
 from server.room.effects import Close, DecideReset, DecideSegment, Effect, Log, Send
-from server.room.handshake import close_code, open_session
 from server.room.messages import Error, encode
-from server.room.protocol import parse_client_message
 from server.room.room import Room
 from server.room.state import RoomConfig
 from server.room.tokens import SeatSigner
@@ -43,24 +40,6 @@ class LiveRoom:
     conns: dict[str, Connection] = field(default_factory=dict)
     event_seq: int = 0
     tasks: set[asyncio.Task[None]] = field(default_factory=set)
-
-
-class RateLimiter:
-    """Token bucket: ``rate`` messages a second with a burst of two seconds' worth."""
-
-    def __init__(self, rate: float) -> None:
-        self.rate = rate
-        self.tokens = 2 * rate
-        self.last = time.monotonic()
-        self.strikes = 0
-
-    def allow(self, now: float) -> bool:
-        self.tokens = min(2 * self.rate, self.tokens + (now - self.last) * self.rate)
-        self.last = now
-        if self.tokens >= 1:
-            self.tokens -= 1
-            return True
-        return False
 
 
 class Service:
@@ -101,7 +80,7 @@ class Service:
         for live in list(self.rooms.values()):
             self._log(live, Log("shutdown", None, {}), now)
             for conn in list(live.conns.values()):
-                self._send_error(conn, ErrorCode.ROOM_CLOSED, "the server is shutting down")
+                self.send_error(conn, ErrorCode.ROOM_CLOSED, "the server is shutting down")
                 conn.close(CloseCode.GOING_AWAY)
                 closing.append(conn)
             self.store.set_room_state(live.room.room_id, "interrupted", now)
@@ -266,150 +245,10 @@ class Service:
             live, room.apply_segment_decision(eff.player_id, eff.segment, decision, self.now())
         )
 
-    # -- spectators (the dashboard) -----------------------------------------------------
-
-    async def spectate(self, websocket: WebSocket, room_id: str, interval: float = 0.1) -> None:
-        """A read-only stream of room snapshots, ten a second, until the client leaves."""
-        await websocket.accept()
-        try:
-            while True:
-                live = self.rooms.get(room_id)
-                if live is None:
-                    await websocket.send_text(encode_json({"type": "closed", "room_id": room_id}))
-                    await websocket.close(CloseCode.ROOM_CLOSED)
-                    return
-                snapshot = live.room.snapshot()
-                snapshot["type"] = "snapshot"
-                snapshot["server_time"] = self.now()
-                # A spectator that stops reading only stalls its own task, never a room.
-                await asyncio.wait_for(websocket.send_text(encode_json(snapshot)), 5.0)
-                await asyncio.sleep(interval)
-        except (WebSocketDisconnect, RuntimeError, TimeoutError, OSError):
-            return
-
-    # -- a player's WebSocket session ----------------------------------------------------
-
-    async def session(self, websocket: WebSocket, room_id: str) -> None:
-        await websocket.accept()
-        live = self.rooms.get(room_id)
-        if live is None:
-            await _refuse(
-                websocket, ErrorCode.ROOM_CLOSED, "no live room with that id", CloseCode.ROOM_CLOSED
-            )
-            return
-        try:
-            raw = await asyncio.wait_for(_receive_frame(websocket), self.settings.hello_timeout)
-        except TimeoutError:
-            await _refuse(
-                websocket,
-                ErrorCode.HELLO_TIMEOUT,
-                f"no hello within {self.settings.hello_timeout:g} s",
-                CloseCode.HELLO_TIMEOUT,
-            )
-            return
-        except WebSocketDisconnect:
-            return
-        if raw is None:
-            return
-        try:
-            player_id, effects = open_session(live.room, raw, self.signer, self.now())
-        except ProtocolError as exc:
-            await _refuse(websocket, exc.code, exc.message, close_code(exc))
-            return
-        old = live.conns.get(player_id)
-        conn = Connection(websocket, player_id, self.settings.outgoing_queue)
-        self.dispatch(live, [e for e in effects if isinstance(e, Close)])
-        if old is not None and old is not conn:
-            old.close(CloseCode.REPLACED)
-        live.conns[player_id] = conn
-        self.dispatch(live, [e for e in effects if not isinstance(e, Close)])
-        try:
-            await self._pump(live, conn)
-        finally:
-            if live.conns.get(player_id) is conn:
-                del live.conns[player_id]
-                self.dispatch(live, live.room.disconnect(player_id, self.now()))
-            conn.close(CloseCode.NORMAL)
-            # Let queued frames (an error, say) and the close frame go out before the
-            # handler returns and the server drops the socket.
-            await conn.wait_closed()
-
-    def _send_error(self, conn: Connection, code: ErrorCode, message: str) -> None:
+    def send_error(self, conn: Connection, code: ErrorCode, message: str) -> None:
         """An ``error`` straight from the shell (not from a room), counted like the others."""
         conn.push(encode(Error(code=code, message=message)))
         self.metrics.errors_sent += 1
-
-    async def _pump(self, live: LiveRoom, conn: Connection) -> None:
-        limiter = RateLimiter(self.settings.max_messages_per_second)
-        ws = conn.websocket
-        taken = 0
-        while not conn.closed:
-            taken += 1
-            if taken % 8 == 0:
-                # A receive with frames already buffered does not yield; without this, one
-                # busy player would hold the loop while everyone else's pings wait.
-                await asyncio.sleep(0)
-            try:
-                raw = await _receive_frame(ws)
-            except WebSocketDisconnect:
-                return
-            if raw is None:
-                return
-            self.metrics.messages_in += 1
-            if len(raw) > self.settings.max_frame:
-                self._send_error(
-                    conn,
-                    ErrorCode.FRAME_TOO_LARGE,
-                    f"frames are limited to {self.settings.max_frame} bytes",
-                )
-                conn.close(CloseCode.TOO_BIG)
-                return
-            if not limiter.allow(time.monotonic()):
-                limiter.strikes += 1
-                if limiter.strikes == 1 or limiter.strikes % 50 == 0:
-                    self._send_error(
-                        conn,
-                        ErrorCode.RATE_LIMITED,
-                        f"over {self.settings.max_messages_per_second:g} messages/s",
-                    )
-                if limiter.strikes > 200:
-                    conn.close(CloseCode.RATE_LIMITED)
-                    return
-                continue
-            try:
-                message = parse_client_message(raw)
-            except ProtocolError as exc:
-                self._send_error(conn, exc.code, exc.message)
-                continue
-            if live.room.closed:
-                return
-            try:
-                effects = live.room.handle(conn.player_id, message, self.now())
-            except Exception:  # a bug in one message must not take the room down
-                log.exception("room %s failed on a message", live.room.room_id)
-                self._send_error(
-                    conn, ErrorCode.INVALID_MESSAGE, "the server could not apply that message"
-                )
-                continue
-            self.dispatch(live, effects)
-
-
-async def _receive_frame(ws: WebSocket) -> str | bytes | None:
-    message = await ws.receive()
-    if message["type"] == "websocket.disconnect":
-        return None
-    text = message.get("text")
-    if text is not None:
-        return str(text)
-    data = message.get("bytes")
-    return bytes(data) if data is not None else b""
-
-
-async def _refuse(ws: WebSocket, code: ErrorCode, message: str, close: int) -> None:
-    with contextlib.suppress(Exception):
-        if ws.application_state is WebSocketState.CONNECTED:
-            await ws.send_text(encode(Error(code=code, message=message)))
-            await ws.close(close)
 
 
 def encode_json(data: dict[str, Any]) -> str:

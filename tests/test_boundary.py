@@ -1,0 +1,91 @@
+"""The reset rule: its vectorised, one-pose and stacked forms agree, and with OpenRDW's
+rule over every corner (the fast paths checked against a slow reference)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from rdw_core.boundary import COS_VERTEX_RULE, Clearance, ClearanceStack
+from rdw_core.space import PhysicalSpace
+from tests.spaces import disc, holed, irregular, l_shape
+
+B = 0.4
+ROOMS = [
+    PhysicalSpace.rectangle(5, 5),
+    l_shape(),
+    holed(),
+    irregular(),
+    disc(3.0, 7),
+    # Short edges beside a right-angled corner: the corner's own rule is needed there.
+    PhysicalSpace([(0, 0), (3, 0), (3, 0.2), (3.3, 0.2), (3.3, 3), (0, 3)]),
+    # An obstacle within a buffer of a room corner.
+    PhysicalSpace(
+        [(0, 0), (4, 0), (4, 4), (0, 4)], [[(0.5, 0.1), (1.5, 0.1), (1.5, 0.3), (0.5, 0.3)]]
+    ),
+]
+CLEARANCES = [r.clearance(B) for r in ROOMS]
+
+
+def openrdw_rule(c: Clearance, x: float, y: float, h: float) -> bool:
+    """The rule as OpenRDW states it: every edge, every ring vertex, and outside."""
+    hx, hy = math.cos(h), math.sin(h)
+    for a, d, n, l2 in zip(c.edge_a, c.edge_d, c.edge_n, c.edge_len2, strict=True):
+        px, py = x - a[0], y - a[1]
+        u = (px * d[0] + py * d[1]) / l2
+        dist = px * n[0] + py * n[1]
+        if 0 <= u <= 1 and -1e-9 <= dist <= B and hx * n[0] + hy * n[1] < 0:
+            return True
+        vx, vy = -px, -py  # every edge start is a vertex
+        r = math.hypot(vx, vy)
+        if r <= B and (vx * hx + vy * hy) / max(r, 1e-12) > COS_VERTEX_RULE:
+            return True
+    return not bool(c.inside(x, y))
+
+
+poses = st.tuples(
+    st.integers(0, len(ROOMS) - 1),
+    st.floats(0.0, 1.0),
+    st.floats(0.0, 1.0),
+    st.floats(-math.pi, math.pi),
+)
+
+
+def _place(room: int, fx: float, fy: float) -> tuple[float, float]:
+    minx, miny, maxx, maxy = ROOMS[room].walkable.bounds
+    return minx - 0.3 + fx * (maxx - minx + 0.6), miny - 0.3 + fy * (maxy - miny + 0.6)
+
+
+@settings(max_examples=400, deadline=None)
+@given(st.lists(poses, min_size=1, max_size=20))
+def test_every_form_of_the_rule_agrees_with_openrdw(
+    batch: list[tuple[int, float, float, float]],
+) -> None:
+    for room, fx, fy, h in batch:
+        c = CLEARANCES[room]
+        x, y = _place(room, fx, fy)
+        want = openrdw_rule(c, x, y, h)
+        assert c.reset_due_one(x, y, h) is want
+        assert bool(c.reset_due(np.array([x]), np.array([y]), np.array([h]))[0]) is want
+
+
+def test_the_stacked_form_agrees_near_every_wall() -> None:
+    rng = np.random.Generator(np.random.PCG64(5))
+    stack = ClearanceStack(tuple(CLEARANCES))
+    pts = [
+        np.array([_place(i, *rng.uniform(0, 1, 2)) for _ in range(3000)]) for i in range(len(ROOMS))
+    ]
+    x = np.stack([p[:, 0] for p in pts], axis=1)  # (3000, rooms): a room per column
+    y = np.stack([p[:, 1] for p in pts], axis=1)
+    h = rng.uniform(-math.pi, math.pi, x.shape)
+    got = stack.reset_due_slots(x, y, h)
+    for j, c in enumerate(CLEARANCES):
+        want = [
+            openrdw_rule(c, float(a), float(b), float(t))
+            for a, b, t in zip(x[:, j], y[:, j], h[:, j], strict=True)
+        ]
+        assert got[:, j].tolist() == want
+        assert 0 < sum(want) < len(want)  # the sample meets the rule both ways

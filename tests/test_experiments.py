@@ -1,0 +1,87 @@
+"""The experiment outputs: the report's table and statistics, the CSV, and that the
+committed sweep is what the code computes today."""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import pytest
+
+from experiments.configs import Configuration
+from experiments.report import (
+    CSV_HEADER,
+    statistics,
+    summarise,
+    trial_rows,
+    write_csv,
+    write_markdown,
+)
+from experiments.reproduce import COMMITTED, differences
+from experiments.sweep import JobResult
+from rdw_core.space import PhysicalSpace
+from rdw_sim import TrialResult
+
+SQUARE = PhysicalSpace.rectangle(5, 5, name="5 x 5 m")
+
+
+def _trial(resets: int) -> TrialResult:
+    return TrialResult(
+        common_resets=resets,
+        resets_triggered=(resets, 0),
+        virtual_distance=(400.0, 402.0),
+        physical_distance=(390.0, 392.0),
+        mean_translation_gain=(1.1, 1.2),
+        injected_rotation=(3.0, 5.0),
+        sim_time=700.0,
+        completed=True,
+    )
+
+
+def _results() -> tuple[list[Configuration], list[JobResult]]:
+    configs = [Configuration("A-2", "A", (SQUARE, SQUARE))]
+    results = [
+        JobResult("A-2", "none", [_trial(r) for r in (10, 12, 14, 16)], 1.0),
+        JobResult("A-2", "bottleneck", [_trial(r) for r in (4, 5, 6, 7)], 2.0),
+    ]
+    return configs, results
+
+
+def test_summary_and_report_say_what_the_trials_say(tmp_path: Path) -> None:
+    configs, results = _results()
+    summary = summarise(configs, ["none", "bottleneck"], results)
+    (entry,) = summary["configurations"]
+    assert entry["methods"]["none"]["median"] == 13.0
+    assert entry["methods"]["bottleneck"]["q1"] == pytest.approx(4.75)
+    assert entry["methods"]["bottleneck"]["distance_between_resets"] == pytest.approx(
+        sum(401.0 / r for r in (4, 5, 6, 7)) / 4
+    )
+    assert entry["mannwhitney_p"]["none"] < 0.05 * 1  # one comparison: not adjusted away
+    path = tmp_path / "report.md"
+    write_markdown(path, summary, ["none", "bottleneck"], "fairwalk sim", 3.0, None)
+    text = path.read_text()
+    assert "| none | 13.0 | 11.5-14.5 | 13.00 |" in text
+    assert "| bottleneck | 5.5 |" in text
+
+
+def test_identical_groups_have_no_difference() -> None:
+    out = statistics({"a": [3, 3, 3], "bottleneck": [3, 3, 3]})
+    assert out["kruskal_p"] is None and out["mannwhitney_p"] == {"a": 1.0}
+
+
+def test_the_csv_holds_one_row_per_trial(tmp_path: Path) -> None:
+    configs, results = _results()
+    path = tmp_path / "trials.csv"
+    write_csv(path, results, configs)
+    with path.open(newline="") as fh:
+        rows = list(csv.reader(fh))
+    assert tuple(rows[0]) == CSV_HEADER
+    assert rows[1:] == trial_rows(results, configs)
+    assert rows[1][:6] == ["A-2", "A", "none", "0", "10", "10 0"]
+    assert rows[1][6:] == ["401.000", "391.000", "40.100", "1.1500", "4.000", "700.00", "1"]
+
+
+def test_the_committed_sweep_is_reproduced() -> None:
+    # The first trial of a job depends on its seed alone, so it is checked as is; rooms
+    # with obstacles use the padding, the reset rule's corners and R2G.
+    assert differences(COMMITTED, trials=1, methods=["none"], names=["D1"]) == []
