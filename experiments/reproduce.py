@@ -39,13 +39,10 @@ def differences(
     all_methods = list(dict.fromkeys(r[2] for r in rows))
     picked = [m for m in all_methods if methods is None or m in methods]
     # Keep each configuration's index in the full sweep: it picks the trial seeds.
-    results = []
-    for c in chosen:
-        index = configs.index(c)
-        results += run_sweep(
-            [c], picked, trials=trials, seed=seed, workers=workers, progress=False,
-            first_index=index,
-        )  # fmt: skip
+    results = run_sweep(
+        chosen, picked, trials=trials, seed=seed, workers=workers, progress=False,
+        indexes=[configs.index(c) for c in chosen],
+    )  # fmt: skip
     out = []
     for row in trial_rows(results, chosen):
         old = want.get((row[0], row[2], int(row[3])))

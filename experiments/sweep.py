@@ -54,13 +54,15 @@ def run_sweep(
     workers: int,
     sim: SimConfig | None = None,
     progress: bool = True,
-    first_index: int = 0,
+    indexes: Sequence[int] | None = None,
 ) -> list[JobResult]:
-    """Every (configuration, method) job; ``first_index`` is the index of ``configs[0]``
-    in the sweep whose seeds are wanted (trial seeds depend on it)."""
+    """Every (configuration, method) job. Trial seeds depend on a configuration's index;
+    ``indexes`` gives each configuration's index in the sweep whose seeds are wanted
+    (default: its position in ``configs``)."""
     sim = sim or SimConfig()
+    where = list(indexes) if indexes is not None else list(range(len(configs)))
     jobs = [
-        (c, first_index + i, m, seed, trials, sim) for i, c in enumerate(configs) for m in methods
+        (c, i, m, seed, trials, sim) for c, i in zip(configs, where, strict=True) for m in methods
     ]
     # Longest first (more users, the paper's method) so the last worker is not left alone.
     order = sorted(
