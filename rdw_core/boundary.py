@@ -131,26 +131,16 @@ class Clearance:
     )
 
     def __init__(self, walkable: Polygon | MultiPolygon, buffer: float) -> None:
-        starts: list[FloatArray] = []
-        reflex: list[FloatArray] = []
-        for ring in _rings(walkable):
-            pts = np.asarray(ring.coords[:-1], dtype=np.float64)
-            nxt = np.roll(pts, -1, axis=0)
-            prv = np.roll(pts, 1, axis=0)
-            d_in, d_out = pts - prv, nxt - pts
-            turn = d_in[:, 0] * d_out[:, 1] - d_in[:, 1] * d_out[:, 0]
-            reflex.append(pts[turn < -1e-12])
-            starts.append(np.concatenate([pts, nxt], axis=1))
-        seg = np.concatenate(starts, axis=0)
+        corners = _Corners(walkable)
         self.buffer = float(buffer)
-        self.edge_a = np.ascontiguousarray(seg[:, :2])
-        self.edge_d = np.ascontiguousarray(seg[:, 2:] - seg[:, :2])
+        self.edge_a = np.ascontiguousarray(corners.pts)
+        self.edge_d = np.ascontiguousarray(corners.d_out)
         self.edge_len2 = np.einsum("ij,ij->i", self.edge_d, self.edge_d)
         length = np.sqrt(self.edge_len2)
         self.edge_n = np.stack([-self.edge_d[:, 1], self.edge_d[:, 0]], axis=1) / length[:, None]
         self.offset_a = self.edge_a + buffer * self.edge_n
-        self.reflex = np.concatenate(reflex, axis=0) if reflex else np.empty((0, 2))
-        self.rule_vertices = rule_vertices(walkable, buffer)
+        self.reflex = corners.pts[corners.reflex]
+        self.rule_vertices = corners.rule_vertices(buffer)
         self.region = walkable
         shapely.prepare(self.region)  # many point-in-region queries follow
         self._arrays = _arrays(
@@ -217,38 +207,57 @@ class Clearance:
         return not (bool(self.inside(x, y)) if inside is None else inside)
 
 
-def rule_vertices(walkable: Polygon | MultiPolygon, buffer: float) -> FloatArray:
-    """Corners ``(W, 2)`` where the vertex rule can fire when no edge rule does.
+class _Corners:
+    """Every ring vertex of a walkable region, in ring order, with its two edges.
 
-    At a convex corner of a right angle or sharper, heading toward the corner from within
-    ``buffer`` of it means heading toward one of its two edges, with the foot of the
-    perpendicular on it: the edge rule fires already. That holds when both edges are at
-    least ``buffer`` long and no other edge comes within ``buffer`` of the corner (so the
-    walkable points near it are those of the corner's own wedge). Every other corner is
-    kept: reflex ones, wider convex ones, and the exceptions; collinear points are not
-    corners.
+    Vertex ``i`` starts edge ``i`` (``d_out[i]``) and ends edge ``prev[i]`` (``d_in[i]``).
     """
-    rings = _rings(walkable)
-    keep: list[FloatArray] = []
-    all_edges = shapely.union_all([shapely.LineString(r.coords) for r in rings])
-    for ring in rings:
-        pts = np.asarray(ring.coords[:-1], dtype=np.float64)
-        nxt = np.roll(pts, -1, axis=0)
-        prv = np.roll(pts, 1, axis=0)
-        d_in, d_out = pts - prv, nxt - pts
-        turn = d_in[:, 0] * d_out[:, 1] - d_in[:, 1] * d_out[:, 0]
-        straight_on = np.einsum("ij,ij->i", d_in, d_out) > 0
-        reflex, convex = turn < -1e-12, turn > 1e-12
-        sharp = convex & ~straight_on
-        short = (np.hypot(*d_in.T) < buffer) | (np.hypot(*d_out.T) < buffer)
-        crowded = np.zeros(len(pts), dtype=bool)
-        for i in np.flatnonzero(sharp & ~short):
-            own = shapely.LineString([prv[i], pts[i], nxt[i]])
-            others = all_edges.difference(own.buffer(1e-9))
-            crowded[i] = bool(shapely.dwithin(others, shapely.Point(pts[i]), buffer))
-        # Collinear points are no corners: the edge rule of the straight wall covers them.
-        keep.append(pts[reflex | (convex & straight_on) | (sharp & (short | crowded))])
-    return np.concatenate(keep, axis=0) if keep else np.empty((0, 2))
+
+    def __init__(self, walkable: Polygon | MultiPolygon) -> None:
+        pts, prv, nxt, prev_index = [], [], [], []
+        offset = 0
+        for ring in _rings(walkable):
+            ring_pts = np.asarray(ring.coords[:-1], dtype=np.float64)
+            n = len(ring_pts)
+            pts.append(ring_pts)
+            prv.append(np.roll(ring_pts, 1, axis=0))
+            nxt.append(np.roll(ring_pts, -1, axis=0))
+            prev_index.append(offset + (np.arange(n) - 1) % n)
+            offset += n
+        self.pts = np.concatenate(pts, axis=0)
+        self.d_in = self.pts - np.concatenate(prv, axis=0)
+        self.d_out = np.concatenate(nxt, axis=0) - self.pts
+        self.prev = np.concatenate(prev_index)
+        turn = self.d_in[:, 0] * self.d_out[:, 1] - self.d_in[:, 1] * self.d_out[:, 0]
+        self.reflex = turn < -1e-12
+        self.convex = turn > 1e-12
+        self.straight_on = np.einsum("ij,ij->i", self.d_in, self.d_out) > 0
+
+    def rule_vertices(self, buffer: float) -> FloatArray:
+        """Corners ``(W, 2)`` where the vertex rule can fire when no edge rule does.
+
+        At a convex corner of a right angle or sharper, heading toward the corner from
+        within ``buffer`` of it means heading toward one of its two edges, with the foot
+        of the perpendicular on it: the edge rule fires already. That holds when both
+        edges are at least ``buffer`` long and no other edge comes within ``buffer`` of
+        the corner (so the walkable points near it are those of the corner's own wedge).
+        Every other corner is kept: reflex ones, wider convex ones, and the exceptions;
+        collinear points are no corners (the edge rule of the straight wall covers them).
+        """
+        sharp = self.convex & ~self.straight_on
+        short = (np.hypot(*self.d_in.T) < buffer) | (np.hypot(*self.d_out.T) < buffer)
+        crowded = np.zeros(len(self.pts), dtype=bool)
+        candidates = np.flatnonzero(sharp & ~short)
+        if len(candidates):
+            edges = shapely.linestrings(np.stack([self.pts, self.pts + self.d_out], axis=1))
+            near_corner, near_edge = shapely.STRtree(edges).query(
+                shapely.points(self.pts[candidates]), predicate="dwithin", distance=buffer
+            )
+            corner = candidates[near_corner]
+            other = (near_edge != corner) & (near_edge != self.prev[corner])
+            crowded[corner[other]] = True
+        keep = self.reflex | (self.convex & self.straight_on) | (sharp & (short | crowded))
+        return np.asarray(self.pts[keep])
 
 
 def _rings(geom: Polygon | MultiPolygon) -> list[Any]:

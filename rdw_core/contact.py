@@ -30,7 +30,7 @@ from typing import Any
 
 import numpy as np
 
-from rdw_core.boundary import Clearance, ClearanceStack
+from rdw_core.boundary import Clearance, ClearanceStack, KernelArrays
 from rdw_core.params import FloatArray
 
 _TINY_CURVATURE = 1e-12
@@ -55,29 +55,49 @@ def contact_distance(
     y = np.asarray(y, dtype=np.float64)
     heading = np.asarray(heading, dtype=np.float64)
     k = np.asarray(curvature, dtype=np.float64)
-    ndim = max(x.ndim, y.ndim, heading.ndim, k.ndim)
-    geo = clearance.kernel_arrays(ndim)
-    k = k[..., None]
+    geo = clearance.kernel_arrays(max(x.ndim, y.ndim, heading.ndim, k.ndim))
+    f = _Frame(x, y, heading, k)
     b = clearance.buffer
-    c = np.cos(heading)[..., None]
-    s_ = np.sin(heading)[..., None]
-    x_ = x[..., None]
-    y_ = y[..., None]
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        e = _LocalEdges(f, geo, b)
+        out = _offset_entries(f, e)
+        due = e.due_at_start()
+        if e.near_start.any():
+            out = np.minimum(out, _turn_backs(f, e))
+        if geo.has_reflex:
+            corner_out, corner_due = _corner_entries(f, geo, b)
+            out = np.minimum(out, corner_out)
+            due = due | corner_due
+    inside = clearance.inside(x, y)
+    return np.asarray(np.where(due | ~inside, 0.0, out))
 
-    def to_local(px: FloatArray, py: FloatArray) -> tuple[FloatArray, FloatArray]:
-        rx = px - x_
-        ry = py - y_
-        return rx * c + ry * s_, ry * c - rx * s_
 
-    def rotate(vx: FloatArray, vy: FloatArray) -> tuple[FloatArray, FloatArray]:
-        return vx * c + vy * s_, vy * c - vx * s_
+class _Frame:
+    """Each pose's own frame (the user at the origin facing +x); curvatures carry a
+    trailing axis for edges or corners."""
 
-    def arc_length(qx: FloatArray, qy: FloatArray, ok: Any) -> FloatArray:
+    def __init__(self, x: FloatArray, y: FloatArray, heading: FloatArray, k: FloatArray) -> None:
+        self.k = k[..., None]
+        self.c = np.cos(heading)[..., None]
+        self.s = np.sin(heading)[..., None]
+        self.x = x[..., None]
+        self.y = y[..., None]
+
+    def to_local(self, px: FloatArray, py: FloatArray) -> tuple[FloatArray, FloatArray]:
+        rx = px - self.x
+        ry = py - self.y
+        return rx * self.c + ry * self.s, ry * self.c - rx * self.s
+
+    def rotate(self, vx: FloatArray, vy: FloatArray) -> tuple[FloatArray, FloatArray]:
+        return vx * self.c + vy * self.s, vy * self.c - vx * self.s
+
+    def arc_length(self, qx: FloatArray, qy: FloatArray, ok: Any) -> FloatArray:
         """Arc length from the origin to ``q`` on the path, ``inf`` where not ``ok``.
 
         Only the valid hits are evaluated: arctan2 over every (pose, curve, edge) triple
         would dominate the kernel's run time.
         """
+        k = self.k
         shape = np.broadcast_shapes(qx.shape, qy.shape, ok.shape, k.shape)
         ok = np.broadcast_to(ok, shape)
         out = np.full(shape, np.inf)
@@ -90,66 +110,81 @@ def contact_distance(
         out[ok] = np.where(bent, phi / np.where(bent, ak, 1.0), np.where(hx >= 0.0, hx, np.inf))
         return out
 
-    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        ex, ey = to_local(geo.edge_ax, geo.edge_ay)
-        dx, dy = rotate(geo.edge_dx, geo.edge_dy)
-        nx, ny = rotate(geo.edge_nx, geo.edge_ny)
-        len2 = geo.edge_len2
-        ox = ex + b * nx
-        oy = ey + b * ny
 
-        # Entry through an inner offset segment: one root of qa u^2 + qb u + qc = 0.
-        # Factors that do not depend on the curvature are formed before meeting it.
-        qa = k * len2
-        qb = k * (2.0 * (ox * dx + oy * dy)) - 2.0 * dy
-        qc = k * (ox * ox + oy * oy) - 2.0 * oy
-        disc = qb * qb - (4.0 * k) * len2 * qc
-        root = np.sqrt(disc)  # nan where the circle misses the line
-        pos = qb >= 0.0
-        half = -0.5 * (qb + np.where(pos, root, -root))
-        u = np.where(pos, half / qa, qc / half)
-        qx = ox + u * dx
-        qy = oy + u * dy
-        out = arc_length(qx, qy, (u >= 0.0) & (u <= 1.0)).min(axis=-1)
+class _LocalEdges:
+    """The edges in each pose's frame, and where the pose stands against their bands."""
 
-        # The start: within an edge's band heading toward it (local heading is +x).
-        start_band = -(ex * nx + ey * ny)
-        start_foot = -(ex * dx + ey * dy) / len2
-        due = (
-            (start_band >= -1e-12)
-            & (start_band <= b)
-            & (start_foot >= 0.0)
-            & (start_foot <= 1.0)
-            & (nx < 0.0)
+    def __init__(self, f: _Frame, geo: KernelArrays, b: float) -> None:
+        self.b = b
+        self.ex, self.ey = f.to_local(geo.edge_ax, geo.edge_ay)
+        self.dx, self.dy = f.rotate(geo.edge_dx, geo.edge_dy)
+        self.nx, self.ny = f.rotate(geo.edge_nx, geo.edge_ny)
+        self.len2 = geo.edge_len2
+        self.start_band = -(self.ex * self.nx + self.ey * self.ny)
+        self.start_foot = -(self.ex * self.dx + self.ey * self.dy) / self.len2
+        foot = np.clip(self.start_foot, 0.0, 1.0)
+        cx_ = self.ex + foot * self.dx
+        cy_ = self.ey + foot * self.dy
+        self.near_start = cx_ * cx_ + cy_ * cy_ < b * b
+
+    def due_at_start(self) -> Any:
+        """Within an edge's band heading toward it (the local heading is +x)."""
+        return (
+            (self.start_band >= -1e-12)
+            & (self.start_band <= self.b)
+            & (self.start_foot >= 0.0)
+            & (self.start_foot <= 1.0)
+            & (self.nx < 0.0)
         ).any(axis=-1)
-        foot = np.clip(start_foot, 0.0, 1.0)
-        cx_ = ex + foot * dx
-        cy_ = ey + foot * dy
-        near = cx_ * cx_ + cy_ * cy_ < b * b
-        if near.any():
-            # Turning back toward an edge while inside its band.
-            abs_k = np.abs(k)
-            curved = abs_k > _TINY_CURVATURE
-            inv = np.where(curved, 1.0 / np.where(curved, abs_k, 1.0), 0.0)
-            px_ = inv * nx
-            py_ = np.where(k >= 0.0, inv, -inv) + inv * ny
-            band = (px_ - ex) * nx + (py_ - ey) * ny
-            foot_e = ((px_ - ex) * dx + (py_ - ey) * dy) / len2
-            ok = curved & (band >= 0.0) & (band <= b) & (foot_e >= 0.0) & (foot_e <= 1.0)
-            out = np.minimum(out, arc_length(px_, py_, ok).min(axis=-1))
 
-        # Entry into a reflex corner's circle: radical line of the two circles.
-        if geo.has_reflex:
-            vx, vy = to_local(geo.reflex_x, geo.reflex_y)
-            wx = k * vx
-            wy = k * vy - 1.0
-            wn = np.hypot(wx, wy)
-            h = (vx * wx + vy * wy - 0.5 * k * (vx * vx + vy * vy - b * b)) / wn
-            m = np.sqrt(b * b - h * h)  # nan where the circles do not meet
-            qx = vx - (h * wx - m * wy) / wn
-            qy = vy - (h * wy + m * wx) / wn
-            out = np.minimum(out, arc_length(qx, qy, m >= 0.0).min(axis=-1))
-            due = due | ((vx * vx + vy * vy <= b * b) & (vx > 0.0)).any(axis=-1)
 
-    inside = clearance.inside(x, y)
-    return np.asarray(np.where(due | ~inside, 0.0, out))
+def _offset_entries(f: _Frame, e: _LocalEdges) -> FloatArray:
+    """Entry through an inner offset segment: one root of qa u^2 + qb u + qc = 0.
+
+    Factors that do not depend on the curvature are formed before meeting it.
+    """
+    k, b = f.k, e.b
+    ox = e.ex + b * e.nx
+    oy = e.ey + b * e.ny
+    qa = k * e.len2
+    qb = k * (2.0 * (ox * e.dx + oy * e.dy)) - 2.0 * e.dy
+    qc = k * (ox * ox + oy * oy) - 2.0 * oy
+    disc = qb * qb - (4.0 * k) * e.len2 * qc
+    root = np.sqrt(disc)  # nan where the circle misses the line
+    pos = qb >= 0.0
+    half = -0.5 * (qb + np.where(pos, root, -root))
+    u = np.where(pos, half / qa, qc / half)
+    qx = ox + u * e.dx
+    qy = oy + u * e.dy
+    return np.asarray(f.arc_length(qx, qy, (u >= 0.0) & (u <= 1.0)).min(axis=-1))
+
+
+def _turn_backs(f: _Frame, e: _LocalEdges) -> FloatArray:
+    """Turning back toward an edge while inside its band."""
+    k = f.k
+    abs_k = np.abs(k)
+    curved = abs_k > _TINY_CURVATURE
+    inv = np.where(curved, 1.0 / np.where(curved, abs_k, 1.0), 0.0)
+    px_ = inv * e.nx
+    py_ = np.where(k >= 0.0, inv, -inv) + inv * e.ny
+    band = (px_ - e.ex) * e.nx + (py_ - e.ey) * e.ny
+    foot_e = ((px_ - e.ex) * e.dx + (py_ - e.ey) * e.dy) / e.len2
+    ok = curved & (band >= 0.0) & (band <= e.b) & (foot_e >= 0.0) & (foot_e <= 1.0)
+    return np.asarray(f.arc_length(px_, py_, ok).min(axis=-1))
+
+
+def _corner_entries(f: _Frame, geo: KernelArrays, b: float) -> tuple[FloatArray, Any]:
+    """Entry into a reflex corner's circle (radical line of the two circles), and whether
+    the pose starts inside one heading into it."""
+    k = f.k
+    vx, vy = f.to_local(geo.reflex_x, geo.reflex_y)
+    wx = k * vx
+    wy = k * vy - 1.0
+    wn = np.hypot(wx, wy)
+    h = (vx * wx + vy * wy - 0.5 * k * (vx * vx + vy * vy - b * b)) / wn
+    m = np.sqrt(b * b - h * h)  # nan where the circles do not meet
+    qx = vx - (h * wx - m * wy) / wn
+    qy = vy - (h * wy + m * wx) / wn
+    out = f.arc_length(qx, qy, m >= 0.0).min(axis=-1)
+    due = ((vx * vx + vy * vy <= b * b) & (vx > 0.0)).any(axis=-1)
+    return np.asarray(out), due

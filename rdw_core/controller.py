@@ -18,6 +18,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
+import numpy.typing as npt
 
 from rdw_core.boundary import FAR, Clearance, stack_clearances
 from rdw_core.contact import contact_distance
@@ -249,30 +250,54 @@ class MultiUserController:
         ]
         if not todo:
             return {}
-        p = self.params
-        width = max(len(users[i].table) for i in todo)
-        # Tables shorter than the longest are padded with cells that are never viable.
-        points = np.full((len(todo), width, 2), FAR)
-        scores = np.full((len(todo), width), -np.inf)
-        real = np.zeros((len(todo), width), dtype=bool)
+        points, scores, real = _padded_cells(users, todo, plans)
+        found = self._first_reachable(
+            [users[i] for i in todo], [plans[i][0] for i in todo], points, scores, real
+        )
+        out = {}
         for g, i in enumerate(todo):
-            table = users[i].table
-            points[g, : len(table)] = table.positions
-            real[g, : len(table)] = True
-            role = plans[i][1]
-            scores[g, : len(table)] = table.escapability if role is Role.ESCAPE else table.safety
-        origins = np.array([(users[i].x, users[i].y) for i in todo])
-        budgets = np.array([plans[i][0] for i in todo])
-        speeds = np.array([users[i].speed for i in todo])
-        # Cells outside the displacement window cannot be reached; of the rest, trace the
-        # best-scoring first, in doubling chunks, until each user has a reachable one. The
-        # first reachable cell in (score, index) order is what argmax over all would pick.
+            if g not in found:
+                continue
+            c, heading, curvature, gain = found[g]
+            out[i] = Decision(
+                user_id=users[i].user_id,
+                role=plans[i][1],
+                reset_heading=heading,
+                curvature=curvature,
+                translation_gain=gain,
+                walk_time=plans[i][0],
+                destination=(float(points[g, c, 0]), float(points[g, c, 1])),
+                bottleneck_time=math.inf,
+            )
+        return out
+
+    def _first_reachable(
+        self,
+        users: Sequence[UserState],
+        budgets_s: Sequence[float],
+        points: FloatArray,
+        scores: FloatArray,
+        real: npt.NDArray[np.bool_],
+    ) -> dict[int, tuple[int, float, float, float]]:
+        """Per user (by position), the best-scoring reachable cell and how to reach it:
+        (cell, heading, curvature, gain).
+
+        Cells outside the displacement window cannot be reached; of the rest, the
+        best-scoring are traced first, in doubling chunks, until each user has a reachable
+        one. The first reachable cell in (score, index) order is what argmax over all
+        would pick.
+        """
+        p = self.params
+        width = points.shape[1]
+        origins = np.array([(u.x, u.y) for u in users])
+        budgets = np.array(budgets_s)
+        speeds = np.array([u.speed for u in users])
         _, s_min, s_max, _ = displacement_window(budgets[:, None], speeds[:, None], p)
         dist = np.hypot(points[..., 0] - origins[:, 0:1], points[..., 1] - origins[:, 1:2])
         viable = real & (dist >= s_min) & (dist <= s_max) & (dist > 0)
         order = np.argsort(-np.where(viable, scores, -np.inf), axis=1, kind="stable")
         n_viable = viable.sum(axis=1)
-        full = tuple(users[i].space.clearance(p.buffer) for i in todo)
+        full = tuple(u.space.clearance(p.buffer) for u in users)
         found: dict[int, tuple[int, float, float, float]] = {}
         active = np.flatnonzero(n_viable > 0)
         lo, size = 0, _CELL_CHUNK
@@ -302,22 +327,7 @@ class MultiUserController:
                     still.append(k)
             active = np.array(still, dtype=np.intp)
             lo, size = hi, 2 * size
-        out = {}
-        for g, i in enumerate(todo):
-            if g not in found:
-                continue
-            c, heading, curvature, gain = found[g]
-            out[i] = Decision(
-                user_id=users[i].user_id,
-                role=plans[i][1],
-                reset_heading=heading,
-                curvature=curvature,
-                translation_gain=gain,
-                walk_time=plans[i][0],
-                destination=(float(points[g, c, 0]), float(points[g, c, 1])),
-                bottleneck_time=math.inf,
-            )
-        return out
+        return found
 
     def _steer_to_skeleton(self, user: UserState) -> Decision | None:
         """The authors' variant: the circle tangent to the heading through a skeleton cell."""
@@ -357,3 +367,21 @@ class MultiUserController:
             destination=(float(table.positions[i, 0]), float(table.positions[i, 1])),
             bottleneck_time=math.inf,
         )
+
+
+def _padded_cells(
+    users: Sequence[UserState], todo: Sequence[int], plans: dict[int, tuple[float, Role]]
+) -> tuple[FloatArray, FloatArray, npt.NDArray[np.bool_]]:
+    """Skeleton cells ``(G, W, 2)``, their scores ``(G, W)`` for each user's role, and
+    which are real: tables shorter than the longest are padded with cells never viable."""
+    width = max(len(users[i].table) for i in todo)
+    points = np.full((len(todo), width, 2), FAR)
+    scores = np.full((len(todo), width), -np.inf)
+    real = np.zeros((len(todo), width), dtype=bool)
+    for g, i in enumerate(todo):
+        table = users[i].table
+        points[g, : len(table)] = table.positions
+        real[g, : len(table)] = True
+        role = plans[i][1]
+        scores[g, : len(table)] = table.escapability if role is Role.ESCAPE else table.safety
+    return points, scores, real

@@ -142,8 +142,37 @@ def reachable_many(
     kappa = np.concatenate([np.zeros_like(curv), curv, -curv], axis=1)
     arc_len = np.broadcast_to(s_near, s.shape)
     length = np.concatenate([s, arc_len, arc_len], axis=1)
-    # Only the candidates whose displacement fits are traced, packed to the left.
     viable = np.concatenate([straight, arc, arc], axis=1)
+    clear = _stays_clear(clearance, px, py, heading, kappa, length, viable)
+    ok_straight = straight & clear[:, :m]
+    ok_left = arc & clear[:, m : 2 * m]
+    ok_right = arc & clear[:, 2 * m :] & ~ok_left
+    ok = ok_straight | ok_left | ok_right
+
+    nan = np.nan
+    out_heading = np.select(
+        [ok_straight, ok_left, ok_right], [chord_dir, chord_dir - half, chord_dir + half], nan
+    )
+    out_curv = np.select([ok_straight, ok_left, ok_right], [0.0, curv, -curv], nan)
+    out_gain = np.select(
+        [ok_straight, ok_left | ok_right], [straight_gain, np.full_like(s, params.gain_t_max)], nan
+    )
+    return Reach(ok, np.mod(out_heading, 2 * np.pi), out_curv, out_gain)
+
+
+def _stays_clear(
+    clearance: Clearance | ClearanceStack,
+    px: FloatArray,
+    py: FloatArray,
+    heading: FloatArray,
+    kappa: FloatArray,
+    length: FloatArray,
+    viable: BoolArray,
+) -> BoolArray:
+    """Which candidate paths ``(G, C)`` go their whole ``length`` before a reset is due.
+
+    Only the ``viable`` candidates are traced, packed to the left.
+    """
     width = int(viable.sum(axis=1).max())
     clear = np.zeros_like(viable)
     if width:
@@ -159,20 +188,7 @@ def reachable_many(
         np.put_along_axis(
             clear, order, traced & (hit >= np.take_along_axis(length, order, axis=1)), axis=1
         )
-    ok_straight = straight & clear[:, :m]
-    ok_left = arc & clear[:, m : 2 * m]
-    ok_right = arc & clear[:, 2 * m :] & ~ok_left
-    ok = ok_straight | ok_left | ok_right
-
-    nan = np.nan
-    out_heading = np.select(
-        [ok_straight, ok_left, ok_right], [chord_dir, chord_dir - half, chord_dir + half], nan
-    )
-    out_curv = np.select([ok_straight, ok_left, ok_right], [0.0, curv, -curv], nan)
-    out_gain = np.select(
-        [ok_straight, ok_left | ok_right], [straight_gain, np.full_like(s, params.gain_t_max)], nan
-    )
-    return Reach(ok, np.mod(out_heading, 2 * np.pi), out_curv, out_gain)
+    return clear
 
 
 def _discrete_half_angle(s: FloatArray, s_near: FloatArray, params: ControllerParams) -> FloatArray:

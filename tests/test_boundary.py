@@ -27,6 +27,14 @@ ROOMS = [
         [(0, 0), (4, 0), (4, 4), (0, 4)], [[(0.5, 0.1), (1.5, 0.1), (1.5, 0.3), (0.5, 0.3)]]
     ),
 ]
+ROOMS += [
+    # A saw-tooth wall: sharp corners, each within a buffer of its neighbours' edges.
+    PhysicalSpace(
+        [(x, 2.0 * (i % 2)) for i, x in enumerate(np.linspace(0, 9, 40))] + [(9, 6), (0, 6)]
+    ),
+    # A slot narrower than the buffer, open at one end.
+    PhysicalSpace([(0, 0), (2, 0), (2, 0.1), (0.05, 0.1), (0.05, 0.3), (2, 0.3), (2, 2), (0, 2)]),
+]
 CLEARANCES = [r.clearance(B) for r in ROOMS]
 
 

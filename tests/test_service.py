@@ -7,9 +7,14 @@ import json
 from collections.abc import Iterator
 from pathlib import Path
 
+import numpy as np
 import pytest
 import websockets
 
+from rdw_core.params import ControllerParams
+from rdw_core.skeleton import SkeletonTable, table_key
+from rdw_core.space import PhysicalSpace
+from server.shell.service import Service
 from server.shell.settings import Settings
 from tests.live_server import LiveServer, live_server
 from tests.wsclient import Player, ahttp, connect, http, new_room, new_space, run, seat
@@ -295,3 +300,19 @@ def test_cors_is_configurable(tmp_path: Path) -> None:
         )
         with urllib.request.urlopen(req, timeout=5) as r:
             assert r.headers["access-control-allow-origin"] == "https://game.example"
+
+
+def test_a_table_stored_in_an_older_format_is_built_again(tmp_path: Path) -> None:
+    service = Service(Settings.from_env({}, data_dir=tmp_path))
+    try:
+        params = ControllerParams()
+        space = PhysicalSpace.rectangle(3, 3)
+        key = table_key(space, params)
+        old = b"FWSK\x01\x00" + bytes(40)  # a version-1 header
+        service.store.put_space("sp_old", "", space.to_dict(), old, key, {}, 0.0).result(5)
+        table = service.table_for("sp_old", params)
+        assert table.key == key
+        np.testing.assert_array_equal(table.t_max, SkeletonTable.build(space, params).t_max)
+    finally:
+        service.executor.shutdown()
+        service.store.close()

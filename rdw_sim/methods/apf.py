@@ -9,7 +9,7 @@ import numpy as np
 from rdw_core.params import FloatArray
 from rdw_sim.batch import Batch
 from rdw_sim.methods.base import IndexArray, SteeringMethod
-from rdw_sim.methods.forces import pad_points, pad_rows, steering_rate, thomas_force
+from rdw_sim.methods.forces import pad_points, pad_rows, steering_rate, wall_force
 
 
 class ThomasAPF(SteeringMethod):
@@ -22,7 +22,7 @@ class ThomasAPF(SteeringMethod):
         self, batch: Batch, x: FloatArray, y: FloatArray, *, at_reset: bool
     ) -> tuple[FloatArray, FloatArray]:
         """The force at points ``(..., n)``; ``at_reset`` for the poses of resetting trials."""
-        return thomas_force(batch, x, y)
+        return wall_force(batch.geo, x, y)
 
     def steer(self, batch: Batch, dt: float) -> tuple[FloatArray, FloatArray]:
         fx, fy = self.force(batch, batch.px, batch.py, at_reset=False)

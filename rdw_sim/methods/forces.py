@@ -19,13 +19,9 @@ IndexArray = npt.NDArray[np.intp]
 DEG = math.pi / 180.0
 
 
-def thomas_force(batch: Batch, x: FloatArray, y: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """Negative gradient of sum 1/d over the nearest point of every edge (Thomas et al.)."""
-    return wall_force(batch.geo, x, y)
-
-
 def wall_force(geo: SlotGeometry, x: FloatArray, y: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """:func:`thomas_force` for points ``(..., n)`` of the slots of ``geo``.
+    """Negative gradient of sum 1/d over the nearest point of every edge (Thomas et al.),
+    at points ``(..., n)`` in the slots of ``geo``.
 
     Padded edges (at :data:`~rdw_core.boundary.FAR`) add terms of about 1e-12.
     """

@@ -11,6 +11,7 @@ import math
 
 import shapely
 
+from rdw_core.boundary import Clearance
 from rdw_core.controller import Decision
 from rdw_sim.walker import random_turn_target
 from server.errors import ErrorCode, ProtocolError
@@ -28,7 +29,8 @@ def on_pose(room: RoomState, player: Player, pose: Pose, now: float) -> list[Eff
         )
     px, py, ph = pose.physical.x, pose.physical.y, pose.physical.heading
     space = player.table.space
-    inside = bool(space.clearance(room.params.buffer).inside(px, py))
+    clearance = space.clearance(room.params.buffer)
+    inside = bool(clearance.inside(px, py))
     if not inside:
         gap = shapely.distance(space.walkable, shapely.Point(px, py))
         if gap > room.config.pose_tolerance:
@@ -51,7 +53,7 @@ def on_pose(room: RoomState, player: Player, pose: Pose, now: float) -> list[Eff
     if player.phase is Phase.RESETTING:
         return effects
     effects += _check_target(room, player, now)
-    if room.reset is None and _due(room, player, inside):
+    if room.reset is None and _due(player, clearance, inside):
         effects += resets.start(room, player, now)
     elif player.phase is Phase.IDLE and _starts_segment(room, player):
         effects += _start_segment(room, player, now)
@@ -84,9 +86,8 @@ def _track_virtual(player: Player, virt: tuple[float, float, float], dt: float) 
         player.segment.distance += step
 
 
-def _due(room: RoomState, player: Player, inside: bool) -> bool:
+def _due(player: Player, clearance: Clearance, inside: bool) -> bool:
     """Due now, or within the time a reset message needs to reach the player."""
-    clearance = player.table.space.clearance(room.params.buffer)
     m = player.motion
     x, y, h = m.phys
     if clearance.reset_due_one(x, y, h, inside):

@@ -15,8 +15,7 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any
 
-import orjson
-
+from rdw_core.errors import TableMismatchError
 from rdw_core.params import ControllerParams
 from rdw_core.skeleton import SkeletonTable, table_key
 from rdw_core.space import PhysicalSpace
@@ -121,12 +120,20 @@ class Service:
         key = table_key(space, params)
         table = self.tables.get(key)
         if table is None:
-            if row["table_key"] == key:
-                table = SkeletonTable.from_bytes(row["table"], space, params)
-            else:
-                table = SkeletonTable.build(space, params)
+            table = self._stored_table(row, space, params, key)
             self.tables[key] = table
         return table
+
+    @staticmethod
+    def _stored_table(
+        row: dict[str, Any], space: PhysicalSpace, params: ControllerParams, key: str
+    ) -> SkeletonTable:
+        if row["table_key"] == key:
+            try:
+                return SkeletonTable.from_bytes(row["table"], space, params)
+            except TableMismatchError:
+                pass  # written by an older version of the format: build it again
+        return SkeletonTable.build(space, params)
 
     def space_in_use(self, space_id: str) -> bool:
         return any(
@@ -249,7 +256,3 @@ class Service:
         """An ``error`` straight from the shell (not from a room), counted like the others."""
         conn.push(encode(Error(code=code, message=message)))
         self.metrics.errors_sent += 1
-
-
-def encode_json(data: dict[str, Any]) -> str:
-    return orjson.dumps(data).decode()

@@ -10,7 +10,9 @@ import asyncio
 import contextlib
 import logging
 import time
+from typing import Any
 
+import orjson
 from starlette.websockets import WebSocket, WebSocketDisconnect, WebSocketState
 
 from server.errors import CloseCode, ErrorCode, ProtocolError
@@ -19,7 +21,7 @@ from server.room.handshake import close_code, open_session
 from server.room.messages import Error, encode
 from server.room.protocol import parse_client_message
 from server.shell.connection import Connection
-from server.shell.service import LiveRoom, Service, encode_json
+from server.shell.service import LiveRoom, Service
 
 log = logging.getLogger("fairwalk")
 
@@ -181,3 +183,7 @@ async def _refuse(ws: WebSocket, code: ErrorCode, message: str, close: int) -> N
         if ws.application_state is WebSocketState.CONNECTED:
             await ws.send_text(encode(Error(code=code, message=message)))
             await ws.close(close)
+
+
+def encode_json(data: dict[str, Any]) -> str:
+    return orjson.dumps(data).decode()
