@@ -45,10 +45,33 @@ def _serve(args: argparse.Namespace) -> int:
     from server.shell.runner import make_server
     from server.shell.settings import Settings
 
-    settings = Settings.from_env(host=args.host, port=args.port, data_dir=args.data_dir)
+    settings = Settings.from_env(
+        host=args.host, port=args.port, data_dir=args.data_dir, insecure=args.insecure or None
+    )
     print(f"FairWalk on http://{settings.host}:{settings.port} (data in {settings.data_dir})")
+    if not settings.api_keys:
+        if not (_loopback(settings.host) or settings.insecure):
+            print(
+                f"refusing to serve {settings.host} with no API keys: anyone who reaches it "
+                "could delete rooms and read players' poses. Set FAIRWALK_API_KEYS="
+                "'server:<key>,read:<key>', or pass --insecure to serve it open anyway.",
+                file=sys.stderr,
+            )
+            return 2
+        print("open: no API keys are set, so every caller may create, seat and delete")
     make_server(settings).run()
     return 0
+
+
+def _loopback(host: str) -> bool:
+    import ipaddress
+
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
 
 
 def _sim(args: argparse.Namespace) -> int:
@@ -110,6 +133,11 @@ def build_parser() -> argparse.ArgumentParser:
     serve.add_argument("--host", default=None, help="bind address (default 127.0.0.1)")
     serve.add_argument("--port", type=int, default=None, help="port (default 8000)")
     serve.add_argument("--data-dir", default=None, help="where SQLite and the secret live")
+    serve.add_argument(
+        "--insecure",
+        action="store_true",
+        help="serve a non-loopback address with no API keys (anyone may do anything)",
+    )
     serve.set_defaults(run=_serve)
     demo = sub.add_parser("demo", help="show one controller decision for two players")
     demo.set_defaults(run=_demo)

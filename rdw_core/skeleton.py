@@ -132,6 +132,19 @@ class SkeletonTable:
         return cls(space, params, positions, t_max, key)
 
 
+def build_cost(space: PhysicalSpace, params: ControllerParams) -> float:
+    """An estimate of :meth:`SkeletonTable.build`'s work, known before doing it.
+
+    Cells (walkable area over ``delta^2``) x headings x candidate curves x edges and
+    corners each candidate is tested against: the build's inner product, so a service can
+    refuse a layout whose table would take hours. About 1e7 units a second on one core.
+    """
+    clearance = space.clearance(params.buffer)
+    cells = max(1.0, space.walkable.area / params.delta**2)
+    tests = max(1, len(clearance.edge_a) + len(clearance.reflex))
+    return float(cells * params.orientations * len(params.curvatures) * tests)
+
+
 def skeleton_positions(space: PhysicalSpace, params: ControllerParams) -> FloatArray:
     """Cell centres ``(P, 2)`` of the ``delta`` grid with ``buffer`` clearance."""
     clearance = space.clearance(params.buffer)

@@ -20,6 +20,7 @@ MAX_EXTENT_M = 100.0
 # Rooms are described near their own origin; the protocol bounds pose coordinates the same.
 MAX_COORD = 1e4
 MAX_VERTICES = 10_000
+MAX_OBSTACLES = 1_000
 DEFAULT_BUFFER = 0.4
 
 PointsLike = Sequence[Sequence[float]] | FloatArray
@@ -49,19 +50,26 @@ class PhysicalSpace:
         name: str = "",
         buffer: float = DEFAULT_BUFFER,
     ) -> None:
-        ring = _ring(boundary, "boundary")
-        outer = orient(Polygon(ring), sign=1.0)
-        obstacle_polys = []
-        for i, raw in enumerate(obstacles):
-            poly = Polygon(_ring(raw, f"obstacle {i}"))
-            if not outer.covers(poly):
-                raise InvalidSpaceError(f"obstacle {i} is not inside the boundary")
-            obstacle_polys.append(poly)
-        n_vertices = len(ring) + sum(len(p.exterior.coords) - 1 for p in obstacle_polys)
+        # The cheap checks (counts) come before any geometry, so an oversized upload is
+        # refused in microseconds rather than after validating every ring.
+        raw_obstacles = list(obstacles)
+        if len(raw_obstacles) > MAX_OBSTACLES:
+            raise InvalidSpaceError(
+                f"the layout has {len(raw_obstacles)} obstacles; at most {MAX_OBSTACLES}"
+            )
+        n_vertices = _count_points(boundary) + sum(_count_points(o) for o in raw_obstacles)
         if n_vertices > MAX_VERTICES:
             raise InvalidSpaceError(
                 f"the layout has {n_vertices} vertices; at most {MAX_VERTICES} are allowed"
             )
+        ring = _ring(boundary, "boundary")
+        outer = orient(Polygon(ring), sign=1.0)
+        obstacle_polys = []
+        for i, raw in enumerate(raw_obstacles):
+            poly = Polygon(_ring(raw, f"obstacle {i}"))
+            if not outer.covers(poly):
+                raise InvalidSpaceError(f"obstacle {i} is not inside the boundary")
+            obstacle_polys.append(poly)
         minx, miny, maxx, maxy = outer.bounds
         extent = max(maxx - minx, maxy - miny)
         if extent > MAX_EXTENT_M:
@@ -165,6 +173,11 @@ class PhysicalSpace:
             f"PhysicalSpace(name={self.name!r}, vertices={len(self.boundary)}, "
             f"obstacles={len(self.obstacles)}, area={self.area:.2f})"
         )
+
+
+def _count_points(raw: Any) -> int:
+    """How many points a ring lists, without converting it (0 when it is not a list)."""
+    return len(raw) if isinstance(raw, Sequence | np.ndarray) else 0
 
 
 def _ring(raw: PointsLike, what: str) -> FloatArray:

@@ -28,11 +28,15 @@ class ErrorCode(enum.StrEnum):
     SEQ_BACKWARDS = "seq_backwards"
     POSE_OUTSIDE_SPACE = "pose_outside_space"
     UNKNOWN_RESET = "unknown_reset"
+    RESET_NOT_SENT = "reset_not_sent"
+    NOT_FACING = "not_facing"
+    IMPLAUSIBLE_POSE = "implausible_pose"
     TARGET_NOT_ALLOWED = "target_not_allowed"
     RATE_LIMITED = "rate_limited"
     FRAME_TOO_LARGE = "frame_too_large"
     SLOW_CONSUMER = "slow_consumer"
     ROOM_CLOSED = "room_closed"
+    SPECTATORS_FULL = "spectators_full"
     RESET_MISSED = "reset_missed"
 
 

@@ -70,6 +70,14 @@ class Harness:
         )
         self.run(self.room.handle(pid, msg, self.now))
 
+    def reset_done(self, pid: str, reset_id: int) -> None:
+        """Turn on the spot to the reset's heading (half a second), then say done."""
+        heading = self.last(pid, "reset")["heading"]
+        self.now += 0.5
+        m = self.room.players[pid].motion
+        self.pose(pid, (m.phys[0], m.phys[1], heading), m.virt)
+        self.run(self.room.handle(pid, ResetDone(type="reset_done", reset_id=reset_id), self.now))
+
     def types(self, pid: str) -> list[str]:
         return [m["type"] for m in self.inbox.get(pid, [])]
 
@@ -102,9 +110,9 @@ def test_a_wall_resets_everyone_and_all_resume_together() -> None:
     h.now += 0.1
     h.pose("b", (4.1, 4.0, 0.5), (11.0, 10.0, 0.0))
     assert h.room.players["b"].motion.virt == frozen
-    h.run(h.room.handle("a", ResetDone(type="reset_done", reset_id=1), h.now))
+    h.reset_done("a", 1)
     assert "resume" not in h.types("a")
-    h.run(h.room.handle("b", ResetDone(type="reset_done", reset_id=1), h.now))
+    h.reset_done("b", 1)
     assert "resume" in h.types("a") and "resume" in h.types("b")
     assert h.types("a")[-1] == "gains" and h.types("b")[-1] == "gains"
     assert h.room.common_resets == 1 and h.room.players["a"].resets_triggered == 1
@@ -115,17 +123,14 @@ def test_a_wall_resets_everyone_and_all_resume_together() -> None:
     assert order == sorted(order)
 
 
-def test_a_reset_that_cannot_finish_times_out_and_the_absent_player_is_told() -> None:
+def test_a_player_who_drops_mid_reset_holds_nobody_and_is_told_on_return() -> None:
     h = Harness()
     h.join("a", SMALL)
     h.join("b", LARGE)
     walk_into_wall(h)
     h.run(h.room.disconnect("b", h.now))
-    h.run(h.room.handle("a", ResetDone(type="reset_done", reset_id=1), h.now))
-    assert "resume" not in h.types("a")
-    h.now += 6.0
-    h.run(h.room.tick(h.now))
-    resume = h.last("a", "resume")
+    h.reset_done("a", 1)
+    resume = h.last("a", "resume")  # at once: nobody waits for the 5 s time-out
     assert resume["missing"] == ["b"]
     token = h.room.players["b"].reconnect_token
     h.inbox["b"] = []
@@ -135,6 +140,19 @@ def test_a_reset_that_cannot_finish_times_out_and_the_absent_player_is_told() ->
     assert h.types("b")[0] == "welcome"
     missed = h.last("b", "resume")
     assert missed["missed"] is True and missed["reset_id"] == 1
+
+
+def test_a_reset_that_cannot_finish_times_out() -> None:
+    h = Harness()
+    h.join("a", SMALL)
+    h.join("b", LARGE)
+    walk_into_wall(h)
+    h.reset_done("a", 1)  # b stays connected but never turns
+    assert "resume" not in h.types("a")
+    h.now += 6.0
+    h.run(h.room.tick(h.now))
+    assert h.last("a", "resume")["missing"] == ["b"]
+    assert h.room.reset is None and h.room.common_resets == 1
 
 
 def test_seats_expire_and_dropped_players_leave_after_the_grace() -> None:

@@ -58,8 +58,7 @@ def test_a_wall_resets_every_player_and_all_resume(srv: LiveServer) -> None:
         resets = [await p.expect("reset") for p in (a, b, c)]
         assert len({r["reset_id"] for r in resets}) == 1
         assert all(r["cause"]["player_id"] == a.welcome["player_id"] for r in resets)
-        for p, r in zip((a, b, c), resets, strict=True):
-            await p.send(type="reset_done", reset_id=r["reset_id"])
+        await asyncio.gather(*(p.finish_reset(r) for p, r in zip((a, b, c), resets, strict=True)))
         resumes = [await p.expect("resume") for p in (a, b, c)]
         assert {r["reset_id"] for r in resumes} == {resets[0]["reset_id"]}
         gains = [await p.expect("gains") for p in (a, b, c)]
@@ -189,12 +188,12 @@ def test_drop_during_reset_does_not_block_resume_and_reconnect_restores(srv: Liv
     async def scenario() -> None:
         _, (a, b, c) = await join_three(srv)
         await walk_to_wall(a)
-        rid = (await a.expect("reset"))["reset_id"]
-        await c.expect("reset")
+        reset = await a.expect("reset")
+        rid = reset["reset_id"]
+        reset_c = await c.expect("reset")
         token = b.welcome["reconnect_token"]
         await b.ws.close()
-        await a.send(type="reset_done", reset_id=rid)
-        await c.send(type="reset_done", reset_id=rid)
+        await asyncio.gather(a.finish_reset(reset), c.finish_reset(reset_c))
         resume = await a.expect("resume", timeout=5)
         assert resume["missing"] == [b.welcome["player_id"]]
         back = await Player.join(srv_ws(a), reconnect_token=token)
@@ -211,7 +210,7 @@ def test_drop_during_reset_does_not_block_resume_and_reconnect_restores(srv: Liv
 
 
 def test_http_api_validates_and_guards(tmp_path: Path) -> None:
-    with live_server(tmp_path, admin_token="s3cret") as server:
+    with live_server(tmp_path) as server:
         base = server.http
         status, body = http(
             "POST", f"{base}/v1/spaces", {"boundary": [[0, 0], [2, 2], [2, 0], [0, 2]]}
@@ -239,7 +238,7 @@ def test_http_api_validates_and_guards(tmp_path: Path) -> None:
         status, room = http("POST", f"{base}/v1/rooms", {"method": "magic"})
         assert status == 422 and "magic" in room["detail"]
         status, room = http("POST", f"{base}/v1/rooms", {"params": {"k": 0}})
-        assert status == 422 and "k=0" in room["detail"]
+        assert status == 422 and "params.k" in room["detail"] and "0" in room["detail"]
         status, room = http("POST", f"{base}/v1/rooms", {"max_players": 1})
         rid = room["id"]
         assert (
@@ -247,11 +246,9 @@ def test_http_api_validates_and_guards(tmp_path: Path) -> None:
         )
         status, body = http("POST", f"{base}/v1/rooms/{rid}/seats", {"name": "b", "space_id": sid})
         assert status == 409 and "full" in body["detail"]
-        assert http("DELETE", f"{base}/v1/spaces/{sid}")[0] == 401
-        auth = {"Authorization": "Bearer s3cret"}
-        assert http("DELETE", f"{base}/v1/spaces/{sid}", headers=auth)[0] == 409
-        assert http("DELETE", f"{base}/v1/rooms/{rid}", headers=auth)[0] == 204
-        assert http("DELETE", f"{base}/v1/spaces/{sid}", headers=auth)[0] == 204
+        assert http("DELETE", f"{base}/v1/spaces/{sid}")[0] == 409
+        assert http("DELETE", f"{base}/v1/rooms/{rid}")[0] == 204
+        assert http("DELETE", f"{base}/v1/spaces/{sid}")[0] == 204
         status, text = http("GET", f"{base}/metrics")
         assert status == 200 and "fairwalk_rooms 0" in text and "fairwalk_decision_seconds" in text
         assert http("GET", f"{base}/healthz")[1]["status"] == "ok"
@@ -303,16 +300,23 @@ def test_cors_is_configurable(tmp_path: Path) -> None:
 
 
 def test_a_table_stored_in_an_older_format_is_built_again(tmp_path: Path) -> None:
-    service = Service(Settings.from_env({}, data_dir=tmp_path))
-    try:
-        params = ControllerParams()
-        space = PhysicalSpace.rectangle(3, 3)
-        key = table_key(space, params)
-        old = b"FWSK\x01\x00" + bytes(40)  # a version-1 header
-        service.store.put_space("sp_old", "", space.to_dict(), old, key, {}, 0.0).result(5)
-        table = service.table_for("sp_old", params)
-        assert table.key == key
-        np.testing.assert_array_equal(table.t_max, SkeletonTable.build(space, params).t_max)
-    finally:
-        service.executor.shutdown()
-        service.store.close()
+    async def scenario() -> None:
+        service = Service(Settings.from_env({}, data_dir=tmp_path))
+        await service.start()
+        try:
+            params = ControllerParams()
+            space = PhysicalSpace.rectangle(3, 3)
+            key = table_key(space, params)
+            old = b"FWSK\x01\x00" + bytes(40)  # a version-1 header
+            service.store.put_space("sp_old", "", space.to_dict(), old, key, {}, 0.0).result(5)
+            table = await service.table_for("sp_old", params)
+            assert table.key == key
+            np.testing.assert_array_equal(table.t_max, SkeletonTable.build(space, params).t_max)
+            service.tables.clear()  # the rebuilt table was stored: it loads without a build
+            again = await service.table_for("sp_old", params)
+            assert service.metrics.build_seconds.n == 1
+            np.testing.assert_array_equal(again.t_max, table.t_max)
+        finally:
+            await service.stop()
+
+    run(scenario, 30)

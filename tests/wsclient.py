@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+import math
 from typing import Any
 
 import websockets
@@ -61,6 +62,7 @@ class Player:
         self.pending: list[dict[str, Any]] = []  # not yet taken by expect()
         self.seq = 0
         self.welcome: dict[str, Any] = {}
+        self.last_pose = (0.0, 0.0, 0.0, 0.0, 0.0)
 
     @classmethod
     async def join(cls, ws_url: str, **hello: Any) -> Player:
@@ -77,6 +79,7 @@ class Player:
 
     async def pose(self, x: float, y: float, heading: float, vx: float, vy: float) -> None:
         self.seq += 1
+        self.last_pose = (x, y, heading, vx, vy)
         await self.send(
             type="pose",
             seq=self.seq,
@@ -84,6 +87,16 @@ class Player:
             physical={"x": x, "y": y, "heading": heading},
             virtual={"x": vx, "y": vy, "heading": heading},
         )
+
+    async def finish_reset(self, reset: dict[str, Any], seconds: float = 0.4) -> None:
+        """Turn on the spot to the reset's heading, as a person would, then say done."""
+        x, y, h, vx, vy = self.last_pose
+        turn = math.remainder(reset["heading"] - h, 2 * math.pi)
+        steps = 8
+        for i in range(1, steps + 1):
+            await asyncio.sleep(seconds / steps)
+            await self.pose(x, y, h + turn * i / steps, vx, vy)
+        await self.send(type="reset_done", reset_id=reset["reset_id"])
 
     async def expect(self, kind: str, timeout: float = 5.0) -> dict[str, Any]:
         """The next message of ``kind`` not yet taken, waiting up to ``timeout``."""

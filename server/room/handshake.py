@@ -39,4 +39,6 @@ def open_session(
 
 
 def close_code(error: ProtocolError) -> CloseCode:
+    if error.code is ErrorCode.ROOM_CLOSED:
+        return CloseCode.ROOM_CLOSED
     return CloseCode.AUTH_FAILED if error.code in AUTH_CODES else CloseCode.PROTOCOL_ERROR

@@ -43,6 +43,7 @@ def reserve_seat(
 
 def connect(room: RoomState, player_id: str, nonce: str, now: float) -> list[Effect]:
     """Redeem a seat (the caller has checked the token's signature and expiry)."""
+    _open(room)
     player = room.players.get(player_id)
     if player is None:
         raise ProtocolError(ErrorCode.BAD_TOKEN, "the seat no longer exists")
@@ -53,6 +54,7 @@ def connect(room: RoomState, player_id: str, nonce: str, now: float) -> list[Eff
 
 
 def reconnect(room: RoomState, token: str, now: float) -> tuple[str, list[Effect]]:
+    _open(room)
     wanted = token.encode()
     for player in room.players.values():
         if player.seated and hmac.compare_digest(player.reconnect_token.encode(), wanted):
@@ -61,6 +63,11 @@ def reconnect(room: RoomState, token: str, now: float) -> tuple[str, list[Effect
                 effects.append(Close(player.player_id, CloseCode.REPLACED, "replaced"))
             return player.player_id, effects + _attach(room, player, now, rejoin=True)
     raise ProtocolError(ErrorCode.BAD_TOKEN, "unknown or expired reconnect token")
+
+
+def _open(room: RoomState) -> None:
+    if room.closed:
+        raise ProtocolError(ErrorCode.ROOM_CLOSED, "the room was closed")
 
 
 def _attach(room: RoomState, player: Player, now: float, *, rejoin: bool) -> list[Effect]:
@@ -95,7 +102,13 @@ def disconnect(room: RoomState, player_id: str, now: float) -> list[Effect]:
         return []
     player.lifecycle = Lifecycle.DROPPED
     player.dropped_at = now
-    return [Log("drop", player_id, {})]
+    effects: list[Effect] = [Log("drop", player_id, {})]
+    if player.phase is Phase.RESETTING and not player.reset_done:
+        # Nobody waits for a player who is gone: the others resume as soon as they are
+        # done, and this player hears what they missed when they come back.
+        player.reset_done = True
+        effects += resets.maybe_resume(room, now)
+    return effects
 
 
 def leave(room: RoomState, player_id: str, reason: str, now: float) -> list[Effect]:

@@ -8,6 +8,7 @@ common reset. A pose also checks the reset rule, a little ahead of the player.
 from __future__ import annotations
 
 import math
+from typing import Literal
 
 import shapely
 
@@ -19,6 +20,11 @@ from server.room import resets, views
 from server.room.effects import DecideSegment, Effect, Log, Send
 from server.room.protocol import Pose
 from server.room.state import Phase, Player, RoomState
+
+PLAUSIBLE_BURST = 0.5  # seconds of motion a pose may catch up at once
+POSE_NOISE_M = 0.05  # tracking noise allowed on top
+POSE_NOISE_RAD = math.radians(5.0)
+REANCHOR_AFTER = 1.0  # s of refused poses at one place before it is taken as a re-centre
 
 
 def on_pose(room: RoomState, player: Player, pose: Pose, now: float) -> list[Effect]:
@@ -38,11 +44,21 @@ def on_pose(room: RoomState, player: Player, pose: Pose, now: float) -> list[Eff
                 ErrorCode.POSE_OUTSIDE_SPACE,
                 f"physical position ({px:.2f}, {py:.2f}) is {gap:.2f} m outside the space",
             )
+    virt = (pose.virtual.x, pose.virtual.y, pose.virtual.heading)
+    verdict = _plausible(room, player, (px, py, ph), virt, now)
     m.seq = pose.seq
+    if verdict == "refused":
+        return []  # told once at the start of the run of refused poses
+    jump = verdict == "jump"
     dt = now - m.last_time if m.has_pose else 0.0
+    if jump:
+        # Refused for a second and still there: tracking re-centred. Take the new pose as
+        # the origin of further motion, but count none of the jump.
+        m.phys_velocity = (0.0, 0.0)
+        m.phys, m.virt, dt = (px, py, ph), virt, 0.0
     _track_physical(player, (px, py, ph), dt)
     if player.phase is not Phase.RESETTING:  # else the virtual pose stays frozen
-        _track_virtual(player, (pose.virtual.x, pose.virtual.y, pose.virtual.heading), dt)
+        _track_virtual(player, virt, dt)
     m.has_pose = True
     m.last_time = now
     effects: list[Effect] = []
@@ -52,12 +68,57 @@ def on_pose(room: RoomState, player: Player, pose: Pose, now: float) -> list[Eff
         effects.append(Log("pose", player.player_id, data))
     if player.phase is Phase.RESETTING:
         return effects
-    effects += _check_target(room, player, now)
+    if not jump:  # a jump reaches no target
+        effects += _check_target(room, player, now)
     if room.reset is None and _due(player, clearance, inside):
         effects += resets.start(room, player, now)
     elif player.phase is Phase.IDLE and _starts_segment(room, player):
         effects += _start_segment(room, player, now)
     return effects
+
+
+def _plausible(
+    room: RoomState,
+    player: Player,
+    phys: tuple[float, float, float],
+    virt: tuple[float, float, float],
+    now: float,
+) -> Literal["ok", "refused", "jump"]:
+    """Refuse motion no person makes (a teleport, a spin), with an error the first time.
+
+    Each player has an allowance of distance and of turn that refills at the walking and
+    turning limits, up to half a second's worth: poses bunched by the network pass, a
+    forged client clock gains nothing (only server time refills it).
+    """
+    m, cfg = player.motion, room.config
+    if not m.has_pose:
+        return "ok"
+    elapsed = max(0.0, now - m.last_time)
+    walk, turn = cfg.max_walk_speed, cfg.max_turn_rate
+    m.walk_allowance = min(walk * PLAUSIBLE_BURST, m.walk_allowance + walk * elapsed)
+    m.turn_allowance = min(turn * PLAUSIBLE_BURST, m.turn_allowance + turn * elapsed)
+    gain = room.params.gain_t_max
+    step = max(
+        math.hypot(phys[0] - m.phys[0], phys[1] - m.phys[1]),
+        math.hypot(virt[0] - m.virt[0], virt[1] - m.virt[1]) / gain,
+    )
+    spin = abs(math.remainder(phys[2] - m.phys[2], 2 * math.pi))
+    if step <= m.walk_allowance + POSE_NOISE_M and spin <= m.turn_allowance + POSE_NOISE_RAD:
+        m.walk_allowance = max(0.0, m.walk_allowance - step)
+        m.turn_allowance = max(0.0, m.turn_allowance - spin)
+        m.refused_since = None
+        return "ok"
+    if m.refused_since is not None:
+        if now - m.refused_since < REANCHOR_AFTER:
+            return "refused"
+        m.refused_since = None
+        return "jump"
+    m.refused_since = now
+    raise ProtocolError(
+        ErrorCode.IMPLAUSIBLE_POSE,
+        f"pose {step:.2f} m / {math.degrees(spin):.0f} deg from the last one is faster than "
+        f"{walk:g} m/s / {math.degrees(turn):.0f} deg/s: not applied",
+    )
 
 
 def _track_physical(player: Player, phys: tuple[float, float, float], dt: float) -> None:

@@ -7,14 +7,19 @@ advances (:mod:`~server.room.motion` ignores virtual motion while resetting).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
+from dataclasses import replace
 
-from rdw_core.controller import Decision
+import numpy as np
+
+from rdw_core.controller import Decision, Role
+from rdw_core.skeleton import SkeletonTable
 from server.errors import ErrorCode, ProtocolError
 from server.room import views
 from server.room.effects import DecideReset, Effect, Log, Send
 from server.room.messages import XY, Reset, ResetCause, Resume
-from server.room.state import OpenReset, Phase, Player, RoomState
+from server.room.state import Lifecycle, OpenReset, Phase, Player, RoomState
 
 TIMELINE_LENGTH = 50
 
@@ -39,7 +44,8 @@ def start(room: RoomState, cause: Player, now: float) -> list[Effect]:
         if p.seated:
             end_segment(room, p, now)
             p.phase = Phase.RESETTING
-        p.reset_done = False
+        # A player who is away cannot turn: they count as done, so nobody waits for them.
+        p.reset_done = p.lifecycle is Lifecycle.DROPPED
     users = tuple(p.user_state() for p in room.players.values())
     return [
         Log(
@@ -54,9 +60,16 @@ def start(room: RoomState, cause: Player, now: float) -> list[Effect]:
 def apply_decisions(
     room: RoomState, reset_id: int, decisions: Sequence[Decision], now: float
 ) -> list[Effect]:
+    """The controller's decisions: headings go out, gains wait for the resume.
+
+    Decisions that come after the fallback went out (:func:`fall_back`) only set the
+    gains of players still in that reset: their heading has been sent already.
+    """
     reset = room.reset
-    if reset is None or reset.reset_id != reset_id or reset.decided:
+    if reset is None or reset.reset_id != reset_id:
         return []
+    if reset.decided:
+        return _late(room, reset_id, decisions)
     reset.decided = True
     effects: list[Effect] = []
     cause = ResetCause(player_id=reset.cause)
@@ -78,12 +91,84 @@ def apply_decisions(
     # One fan-out after every decision is ready, so all players hear it together.
     effects += [Send((pid,), m) for pid, m in reset.messages.items()]
     effects.append(Log("reset", reset.cause, {"reset_id": reset_id}))
+    return effects + maybe_resume(room, now)
+
+
+def fall_back(room: RoomState, reset_id: int, now: float) -> list[Effect]:
+    """The controller missed the reset's deadline: send every player a safe heading now.
+
+    The safe heading is the best heading of the skeleton cell nearest the player: the
+    direction with the longest walk before a wall, read from the table, no search. Gains
+    stay neutral unless the controller's late decisions arrive before the resume.
+    """
+    reset = room.reset
+    if reset is None or reset.reset_id != reset_id or reset.decided:
+        return []
+    decisions = [
+        _neutral(p.player_id, safe_heading(p.table, *p.motion.phys[:2]))
+        for p in room.players.values()
+        if p.phase is Phase.RESETTING and not p.reset_done
+    ]
+    effects = apply_decisions(room, reset_id, decisions, now)
+    reset.fell_back = True
+    return [Log("reset_fallback", reset.cause, {"reset_id": reset_id}), *effects]
+
+
+def _late(room: RoomState, reset_id: int, decisions: Sequence[Decision]) -> list[Effect]:
+    effects: list[Effect] = []
+    for d in decisions:
+        player = room.players.get(d.user_id)
+        if player is None or player.phase is not Phase.RESETTING:
+            continue
+        player.segment.pending = replace(d, reset_heading=None)
+        player.segment.destination = d.destination
+        data = {**views.decision_data(reset_id, d), "late": True}
+        effects.append(Log("decision", d.user_id, data))
     return effects
 
 
+def safe_heading(table: SkeletonTable, x: float, y: float) -> float:
+    if not len(table):
+        cx, cy = table.space.walkable.representative_point().coords[0]
+        return math.atan2(cy - y, cx - x)
+    nearest = int(np.argmin(((table.positions - (x, y)) ** 2).sum(axis=1)))
+    return float(table.headings[int(np.argmax(table.t_max[nearest]))])
+
+
+def _neutral(player_id: str, heading: float) -> Decision:
+    return Decision(
+        user_id=player_id,
+        role=Role.LONGEST,
+        reset_heading=heading,
+        curvature=0.0,
+        translation_gain=1.0,
+        walk_time=math.inf,
+        destination=None,
+        bottleneck_time=math.inf,
+    )
+
+
 def on_reset_done(room: RoomState, player: Player, reset_id: int, now: float) -> list[Effect]:
-    if room.reset is None or room.reset.reset_id != reset_id:
+    """``reset_done`` counts for the reset in progress, once its message went to the
+    player and their last pose faces the heading it gave (within the room's tolerance)."""
+    reset = room.reset
+    if reset is None or reset.reset_id != reset_id:
         raise ProtocolError(ErrorCode.UNKNOWN_RESET, f"reset {reset_id} is not open")
+    sent = reset.messages.get(player.player_id)
+    if sent is None:
+        raise ProtocolError(
+            ErrorCode.RESET_NOT_SENT, f"reset {reset_id} has not been sent to you yet"
+        )
+    if player.reset_done:
+        return []
+    tolerance = room.config.reset_heading_tolerance
+    off = abs(math.remainder(player.motion.phys[2] - sent.heading, 2 * math.pi))
+    if off > tolerance:
+        raise ProtocolError(
+            ErrorCode.NOT_FACING,
+            f"turn to heading {sent.heading:.2f} rad first: your last pose is "
+            f"{math.degrees(off):.0f} deg away (tolerance {math.degrees(tolerance):.0f})",
+        )
     player.reset_done = True
     done = Log("reset_done", player.player_id, {"reset_id": reset_id})
     return [done, *maybe_resume(room, now)]
@@ -100,12 +185,13 @@ def maybe_resume(room: RoomState, now: float, *, timed_out: bool = False) -> lis
     reset = room.reset
     if reset is None or not reset.decided:
         return []
-    waiting = [p for p in room.players.values() if p.phase is Phase.RESETTING and not p.reset_done]
-    if waiting and not timed_out:
+    resetting = [p for p in room.players.values() if p.phase is Phase.RESETTING]
+    if any(not p.reset_done for p in resetting) and not timed_out:
         return []
     room.reset = None
     room.common_resets += 1
-    missing = [p.player_id for p in waiting]
+    # Who did not turn: still turning at a time-out, or away (they count as done).
+    missing = [p.player_id for p in resetting if not (p.reset_done and p.connected)]
     for entry in room.timeline:
         if entry["reset_id"] == reset.reset_id:
             entry["resumed"] = now
@@ -124,8 +210,8 @@ def maybe_resume(room: RoomState, now: float, *, timed_out: bool = False) -> lis
 
 def _walk_on(p: Player, reset_id: int, now: float) -> list[Effect]:
     """A player leaves the reset into a new segment with the gains decided for it."""
-    if not p.reset_done:
-        p.missed_reset = reset_id if not p.connected else None
+    # A player away during the resume is told on their return that they missed it.
+    p.missed_reset = None if p.connected else reset_id
     s = p.segment
     d, s.pending = s.pending, None
     p.phase = Phase.WALKING

@@ -149,6 +149,10 @@ class Room:
     ) -> list[Effect]:
         return resets.apply_decisions(self.state, reset_id, decisions, now)
 
+    def fall_back(self, reset_id: int, now: float) -> list[Effect]:
+        """The reset's decisions missed their deadline: send safe headings now."""
+        return resets.fall_back(self.state, reset_id, now)
+
     def apply_segment_decision(
         self, player_id: str, segment: int, decision: Decision, now: float
     ) -> list[Effect]:
@@ -158,8 +162,17 @@ class Room:
     # -- time ----------------------------------------------------------------------------
 
     def tick(self, now: float) -> list[Effect]:
-        """Expire seats and dropped players, and time out a reset that cannot finish."""
-        return membership.expire(self.state, now) + resets.time_out(self.state, now)
+        """Expire seats and dropped players, time out a reset that cannot finish, and
+        close the room once it has been empty for ``empty_ttl``."""
+        effects = membership.expire(self.state, now) + resets.time_out(self.state, now)
+        state = self.state
+        if state.players or state.closed:
+            state.empty_since = None
+        elif state.empty_since is None:
+            state.empty_since = now
+        elif now - state.empty_since > state.config.empty_ttl:
+            effects += self.close(now, "empty")
+        return effects
 
     def close(self, now: float, reason: str = "room_closed") -> list[Effect]:
         del now

@@ -33,6 +33,10 @@ class RoomConfig:
     pose_tolerance: float = 0.5
     default_speed: float = 1.0
     speed_limits: tuple[float, float] = (0.3, 2.0)
+    max_walk_speed: float = 3.0
+    max_turn_rate: float = 4 * math.pi
+    reset_heading_tolerance: float = math.radians(20.0)
+    empty_ttl: float = 60.0
 
 
 class Lifecycle(enum.StrEnum):
@@ -65,6 +69,9 @@ class Motion:
     interval: float = 1 / 90
     last_log: float = -math.inf
     speed: float = 1.0  # virtual walking speed, from the last segment
+    walk_allowance: float = 0.0  # metres a pose may still move (see motion._plausible)
+    turn_allowance: float = 0.0  # radians a pose may still turn
+    refused_since: float | None = None
 
 
 @dataclass
@@ -134,6 +141,7 @@ class OpenReset:
     cause: str
     started: float
     decided: bool = False
+    fell_back: bool = False  # the deadline passed and safe headings went out
     messages: dict[str, Reset] = field(default_factory=dict)
 
 
@@ -154,6 +162,7 @@ class RoomState:
     reset: OpenReset | None = None
     common_resets: int = 0
     next_reset: int = 1
+    empty_since: float | None = None
     # The latest common resets, for spectators: id, cause, start, end, who was missing.
     timeline: list[dict[str, Any]] = field(default_factory=list)
 

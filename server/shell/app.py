@@ -5,16 +5,22 @@ from __future__ import annotations
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 
-from fastapi import FastAPI
+from fastapi import FastAPI, Request
+from fastapi.encoders import jsonable_encoder
+from fastapi.exceptions import RequestValidationError
 from fastapi.middleware.cors import CORSMiddleware
+from fastapi.responses import JSONResponse
 
 from server.shell import routes_pages, routes_rooms, routes_spaces
+from server.shell.deps import parse_keys
+from server.shell.limits import BodyLimit
 from server.shell.service import Service
 from server.shell.settings import Settings
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
     settings = settings or Settings.from_env()
+    api_keys = parse_keys(settings.api_keys)  # a bad entry stops us before any worker starts
     service = Service(settings)
 
     @asynccontextmanager
@@ -32,6 +38,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         description="Multi-user redirected walking for players in separate rooms.",
     )
     app.state.service = service
+    app.state.api_keys = api_keys
+    app.add_middleware(BodyLimit, max_bytes=settings.max_body)
     if settings.cors_origins:
         app.add_middleware(
             CORSMiddleware,
@@ -39,8 +47,25 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             allow_methods=["*"],
             allow_headers=["*"],
         )
+    app.add_exception_handler(RequestValidationError, _invalid_request)
     app.include_router(routes_pages.router)
     app.include_router(routes_spaces.router)
     app.include_router(routes_rooms.router)
     routes_pages.mount_static(app)
     return app
+
+
+async def _invalid_request(_: Request, exc: Exception) -> JSONResponse:
+    """A 422 whose ``detail`` is one readable line naming each bad field (what, where,
+    what was given); the structured list stays under ``errors``."""
+    assert isinstance(exc, RequestValidationError)
+    errors = exc.errors()
+    parts = []
+    for err in errors[:5]:
+        where = ".".join(str(p) for p in err["loc"])
+        given = repr(err.get("input"))
+        given = given if len(given) <= 40 else given[:37] + "..."
+        parts.append(f"{where}: {err['msg']} (got {given})")
+    detail = "; ".join(parts) + (f"; and {len(errors) - 5} more" if len(errors) > 5 else "")
+    errors_out = [{k: v for k, v in e.items() if k in ("loc", "msg", "type")} for e in errors]
+    return JSONResponse({"detail": detail, "errors": jsonable_encoder(errors_out)}, 422)

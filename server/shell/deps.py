@@ -1,29 +1,103 @@
-"""What every route needs: the service, the admin check, and JSON without infinities."""
+"""What routes need: the service, who is calling (API keys and roles), allowed origins,
+and JSON without infinities.
+
+Keys work as game backends use them (Photon's custom authentication, Colyseus' onAuth):
+the game's own backend holds a ``server`` key (create and delete rooms and spaces, reserve
+seats, read events); dashboards and spectators a ``read`` key. Headsets hold neither:
+they present the seat token their backend obtained for them. With no key configured the
+service is open (every caller counts as ``server``), which only ``--insecure`` allows
+beyond loopback.
+"""
 
 from __future__ import annotations
 
+import enum
 import math
 import secrets
+from dataclasses import dataclass
 from typing import Annotated, Any
+from urllib.parse import urlsplit
 
-from fastapi import Header, HTTPException, Request
+from fastapi import Depends, HTTPException
+from starlette.requests import HTTPConnection
 
 from server.shell.service import Service
 
 
-def service(request: Request) -> Service:
-    found: Service = request.app.state.service
+class Role(enum.StrEnum):
+    SERVER = "server"
+    READ = "read"
+
+
+@dataclass(frozen=True)
+class Caller:
+    key: str | None  # None: the service is open
+    role: Role
+
+
+class KeyConfigError(ValueError):
+    """An ``api_keys`` entry that is not ``role:key``."""
+
+
+def parse_keys(entries: tuple[str, ...]) -> dict[str, Role]:
+    keys: dict[str, Role] = {}
+    for entry in entries:
+        role, sep, key = entry.partition(":")
+        if not sep or role not in Role.__members__.values() or len(key) < 16:
+            raise KeyConfigError(
+                f"api key entries are 'server:<key>' or 'read:<key>' with keys of 16 "
+                f"characters or more; got {entry[:12]!r}..."
+            )
+        keys[key] = Role(role)
+    return keys
+
+
+def service(conn: HTTPConnection) -> Service:
+    found: Service = conn.app.state.service
     return found
 
 
-def admin(request: Request, authorization: Annotated[str | None, Header()] = None) -> None:
-    token = service(request).settings.admin_token
-    if token is None:
-        return
-    if authorization is None or not secrets.compare_digest(
-        authorization.encode(), f"Bearer {token}".encode()
-    ):
-        raise HTTPException(401, "this needs the admin token (Authorization: Bearer ...)")
+def identify(conn: HTTPConnection) -> Caller:
+    """The caller's key and role: ``Authorization: Bearer``, ``X-API-Key``, or (for
+    browser WebSockets, which cannot set headers) a ``key`` query parameter."""
+    keys: dict[str, Role] = conn.app.state.api_keys
+    if not keys:
+        return Caller(None, Role.SERVER)
+    auth = conn.headers.get("authorization", "")
+    presented = (
+        auth.removeprefix("Bearer ").strip()
+        if auth.startswith("Bearer ")
+        else conn.headers.get("x-api-key") or conn.query_params.get("key")
+    )
+    if not presented:
+        raise HTTPException(401, "this needs an API key (Authorization: Bearer <key>)")
+    wanted = presented.encode()
+    for key, role in keys.items():
+        if secrets.compare_digest(key.encode(), wanted):
+            return Caller(key, role)
+    raise HTTPException(401, "unknown API key")
+
+
+def reader(caller: Annotated[Caller, Depends(identify)]) -> Caller:
+    return caller  # any valid key reads
+
+
+def writer(caller: Annotated[Caller, Depends(identify)]) -> Caller:
+    if caller.role is not Role.SERVER:
+        raise HTTPException(403, "this needs a server key (the read key only reads)")
+    return caller
+
+
+def origin_allowed(conn: HTTPConnection) -> bool:
+    """A browser may open a WebSocket from the service's own pages or an allowed origin;
+    clients that send no Origin (headsets, bots, backends) are not browsers."""
+    origin = conn.headers.get("origin")
+    if origin is None:
+        return True
+    allowed: tuple[str, ...] = conn.app.state.service.settings.cors_origins
+    if origin in allowed or "*" in allowed:
+        return True
+    return urlsplit(origin).netloc == conn.headers.get("host")
 
 
 def finite(value: Any) -> Any:
@@ -35,3 +109,8 @@ def finite(value: Any) -> Any:
     if isinstance(value, list):
         return [finite(v) for v in value]
     return value
+
+
+ServiceDep = Annotated[Service, Depends(service)]
+ReaderDep = Annotated[Caller, Depends(reader)]
+WriterDep = Annotated[Caller, Depends(writer)]

@@ -11,9 +11,12 @@ _BUCKETS = (0.001, 0.0025, 0.005, 0.01, 0.025, 0.05, 0.1, 0.25, 1.0)
 @dataclass
 class Histogram:
     buckets: tuple[float, ...] = _BUCKETS
-    counts: list[int] = field(default_factory=lambda: [0] * (len(_BUCKETS) + 1))
+    counts: list[int] = field(default_factory=list)
     total: float = 0.0
     n: int = 0
+
+    def __post_init__(self) -> None:
+        self.counts = self.counts or [0] * (len(self.buckets) + 1)
 
     def observe(self, value: float) -> None:
         self.counts[bisect.bisect_left(self.buckets, value)] += 1
@@ -28,7 +31,11 @@ class Metrics:
     resets: int = 0
     errors_sent: int = 0
     dropped_slow: int = 0
+    fallback_resets: int = 0
     loop_lag: float = 0.0
+    build_seconds: Histogram = field(
+        default_factory=lambda: Histogram(buckets=(0.1, 1.0, 10.0, 60.0, 300.0, 900.0))
+    )
     decision_seconds: dict[str, Histogram] = field(
         default_factory=lambda: {"reset": Histogram(), "segment": Histogram()}
     )
@@ -59,6 +66,9 @@ class Metrics:
             "# HELP fairwalk_resets_total Common resets started.",
             "# TYPE fairwalk_resets_total counter",
             f"fairwalk_resets_total {self.resets}",
+            "# HELP fairwalk_fallback_resets_total Resets whose decisions missed the deadline.",
+            "# TYPE fairwalk_fallback_resets_total counter",
+            f"fairwalk_fallback_resets_total {self.fallback_resets}",
             "# HELP fairwalk_event_loop_lag_seconds Lateness of the last room tick.",
             "# TYPE fairwalk_event_loop_lag_seconds gauge",
             f"fairwalk_event_loop_lag_seconds {self.loop_lag:.6f}",

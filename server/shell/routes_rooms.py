@@ -10,53 +10,79 @@ from collections.abc import Iterator
 from typing import Annotated, Any, Literal
 
 import orjson
-from fastapi import APIRouter, Depends, HTTPException, Query, Request, Response, WebSocket
+from fastapi import APIRouter, HTTPException, Query, Request, Response, WebSocket
 from fastapi.responses import StreamingResponse
-from pydantic import BaseModel, Field
+from pydantic import BaseModel, ConfigDict, Field
 
 from rdw_core.errors import RdwError
 from rdw_core.params import ControllerParams
-from server.errors import RoomError
+from server.errors import CloseCode, RoomError
 from server.room.methods import METHODS
 from server.room.views import params_dict
-from server.shell.deps import admin, finite, service
-from server.shell.service import Service
+from server.shell.deps import (
+    ReaderDep,
+    ServiceDep,
+    WriterDep,
+    finite,
+    identify,
+    origin_allowed,
+)
+from server.shell.routes_spaces import refused
+from server.shell.service import BuildRefusedError
 from server.shell.session import player_session, spectate
 
 router = APIRouter(prefix="/v1/rooms")
-ServiceDep = Annotated[Service, Depends(service)]
+_DEFAULT = ControllerParams()
+
+
+class ParamsIn(BaseModel):
+    """Controller parameters a room may set, each bounded: out of range is a 422 that
+    names the field, before any work (the table's cost grows with k and orientations)."""
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+    k: Annotated[int, Field(ge=1, le=32)] = _DEFAULT.k
+    delta: Annotated[float, Field(ge=0.1, le=2.0)] = _DEFAULT.delta
+    orientations: Annotated[int, Field(ge=4, le=120)] = _DEFAULT.orientations
+    min_radius: Annotated[float, Field(ge=1.0, le=100.0)] = _DEFAULT.min_radius
+    gain_t_min: Annotated[float, Field(ge=0.5, le=1.0)] = _DEFAULT.gain_t_min
+    gain_t_max: Annotated[float, Field(ge=1.0, le=2.0)] = _DEFAULT.gain_t_max
+    buffer: Annotated[float, Field(ge=0.0, le=2.0)] = _DEFAULT.buffer
+    reach_solver: Literal["exact", "discrete"] = _DEFAULT.reach_solver
+    segment_policy: Literal["longest", "skeleton"] = _DEFAULT.segment_policy
 
 
 class RoomIn(BaseModel):
-    method: str = "bottleneck"
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+    method: Literal[METHODS] = "bottleneck"  # type: ignore[valid-type]
     max_players: Annotated[int, Field(ge=1, le=16)] = 4
     target_mode: Literal["client", "random"] = "client"
-    params: dict[str, Any] = Field(default_factory=dict)
+    params: ParamsIn = Field(default_factory=ParamsIn)
 
 
 class SeatIn(BaseModel):
+    model_config = ConfigDict(allow_inf_nan=False)
     name: Annotated[str, Field(min_length=1, max_length=64)]
     space_id: Annotated[str, Field(min_length=1, max_length=64)]
     speed: Annotated[float, Field(ge=0.2, le=3.0)] | None = None
 
 
 @router.post("", status_code=201)
-async def create_room(body: RoomIn, svc: ServiceDep) -> dict[str, Any]:
-    if body.method not in METHODS:
-        raise HTTPException(
-            422, f"unknown method {body.method!r}; the service runs {', '.join(METHODS)}"
-        )
+async def create_room(body: RoomIn, svc: ServiceDep, caller: WriterDep) -> dict[str, Any]:
     try:
-        params = ControllerParams(**body.params)
-    except (RdwError, TypeError) as exc:
+        params = ControllerParams(**body.params.model_dump())
+        svc.check_room_quota(caller.key)
+    except RdwError as exc:
         raise HTTPException(422, f"bad params: {exc}") from None
+    except RoomError as exc:
+        raise HTTPException(429, str(exc)) from None
     config = {
         "method": body.method,
         "max_players": body.max_players,
         "target_mode": body.target_mode,
         "params": params_dict(params),
     }
-    live = svc.create_room(
+    live = await svc.create_room(
+        owner=caller.key,
         method=body.method,
         max_players=body.max_players,
         target_mode=body.target_mode,
@@ -67,8 +93,15 @@ async def create_room(body: RoomIn, svc: ServiceDep) -> dict[str, Any]:
 
 
 @router.get("")
-async def list_rooms(svc: ServiceDep) -> list[dict[str, Any]]:
-    stored = await asyncio.to_thread(svc.store.rooms)
+async def list_rooms(
+    svc: ServiceDep,
+    _: ReaderDep,
+    state: Literal["live", "closed", "interrupted"] | None = None,
+    limit: Annotated[int, Query(ge=1, le=500)] = 100,
+    offset: Annotated[int, Query(ge=0)] = 0,
+) -> list[dict[str, Any]]:
+    """Rooms oldest first, ``limit`` from ``offset``, optionally in one ``state``."""
+    stored = await asyncio.to_thread(svc.store.rooms, state, limit, offset)
     out = []
     for row in stored:
         live = svc.rooms.get(row["id"])
@@ -89,7 +122,7 @@ async def list_rooms(svc: ServiceDep) -> list[dict[str, Any]]:
 
 
 @router.get("/{room_id}")
-async def get_room(room_id: str, svc: ServiceDep) -> dict[str, Any]:
+async def get_room(room_id: str, svc: ServiceDep, _: ReaderDep) -> dict[str, Any]:
     live = svc.rooms.get(room_id)
     if live is not None:
         snapshot: dict[str, Any] = finite(live.room.snapshot())
@@ -102,13 +135,15 @@ async def get_room(room_id: str, svc: ServiceDep) -> dict[str, Any]:
 
 @router.post("/{room_id}/seats", status_code=201)
 async def reserve_seat(
-    room_id: str, body: SeatIn, request: Request, svc: ServiceDep
+    room_id: str, body: SeatIn, request: Request, svc: ServiceDep, _: WriterDep
 ) -> dict[str, Any]:
     live = svc.rooms.get(room_id)
     if live is None:
         raise HTTPException(404, f"no live room {room_id}")
     try:
-        table = await asyncio.to_thread(svc.table_for, body.space_id, live.room.params)
+        table = await svc.table_for(body.space_id, live.room.params)
+    except BuildRefusedError as exc:
+        raise refused(exc) from None
     except RoomError:
         raise HTTPException(404, f"no space {body.space_id}") from None
     except RdwError as exc:
@@ -134,8 +169,8 @@ async def reserve_seat(
     }
 
 
-@router.delete("/{room_id}", status_code=204, dependencies=[Depends(admin)])
-async def delete_room(room_id: str, svc: ServiceDep) -> Response:
+@router.delete("/{room_id}", status_code=204)
+async def delete_room(room_id: str, svc: ServiceDep, _: WriterDep) -> Response:
     if room_id not in svc.rooms:
         raise HTTPException(404, f"no live room {room_id}")
     svc.close_room(room_id)
@@ -144,7 +179,10 @@ async def delete_room(room_id: str, svc: ServiceDep) -> Response:
 
 @router.get("/{room_id}/events")
 async def room_events(
-    room_id: str, svc: ServiceDep, format: Literal["jsonl", "csv"] = Query("jsonl")
+    room_id: str,
+    svc: ServiceDep,
+    _: ReaderDep,
+    format: Literal["jsonl", "csv"] = Query("jsonl"),
 ) -> Response:
     if room_id not in svc.rooms and await asyncio.to_thread(svc.store.room, room_id) is None:
         raise HTTPException(404, f"no room {room_id}")
@@ -158,11 +196,24 @@ async def room_events(
 
 @router.websocket("/{room_id}/ws")
 async def player_socket(websocket: WebSocket, room_id: str) -> None:
+    """Headsets: the seat token in ``hello`` is their credential."""
+    if not origin_allowed(websocket):
+        await websocket.close(CloseCode.POLICY)  # before accept: an HTTP 403
+        return
     await player_session(websocket.app.state.service, websocket, room_id)
 
 
 @router.websocket("/{room_id}/spectate")
 async def spectator_socket(websocket: WebSocket, room_id: str) -> None:
+    """Dashboards: a read key (header or ``?key=``) when keys are configured."""
+    try:
+        identify(websocket)
+    except HTTPException:
+        await websocket.close(CloseCode.POLICY)
+        return
+    if not origin_allowed(websocket):
+        await websocket.close(CloseCode.POLICY)
+        return
     await spectate(websocket.app.state.service, websocket, room_id)
 
 

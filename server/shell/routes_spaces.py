@@ -1,42 +1,75 @@
-"""``/v1/spaces``: upload, preview, list, read and delete room layouts."""
+"""``/v1/spaces``: upload, preview, list, read and delete room layouts.
+
+An upload is checked cheapest first: the body size (middleware), then the shape and
+counts (pydantic, before any geometry), then the geometry (off the event loop), then the
+table's estimated build cost against the budget, and only then is the table built, in the
+build pool.
+"""
 
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import secrets
 import time
 from typing import Annotated, Any
 
-from fastapi import APIRouter, Body, Depends, HTTPException, Response
+from fastapi import APIRouter, HTTPException, Response
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from rdw_core.errors import InvalidSpaceError, RdwError
+from rdw_core.errors import RdwError
 from rdw_core.params import ControllerParams
 from rdw_core.skeleton import SkeletonTable
-from rdw_core.space import PhysicalSpace
-from server.shell.deps import admin, finite, service
-from server.shell.service import Service
+from rdw_core.space import MAX_OBSTACLES, MAX_VERTICES, PhysicalSpace
+from server.errors import RoomError
+from server.shell.deps import ReaderDep, ServiceDep, WriterDep, finite
+from server.shell.service import BuildRefusedError
 
 router = APIRouter(prefix="/v1/spaces")
-ServiceDep = Annotated[Service, Depends(service)]
-Layout = Annotated[dict[str, Any], Body()]
+
+Point = tuple[float, float]
 
 
-def build_space(body: dict[str, Any], params: ControllerParams) -> PhysicalSpace:
-    """A space from the upload body: metres, or a WebXR ``bounds_geometry`` list."""
-    if body.get("bounds_geometry") is None:
-        return PhysicalSpace.from_dict(body, buffer=params.buffer)
-    pts = body["bounds_geometry"]
-    if not isinstance(pts, list) or not all(isinstance(p, dict) for p in pts):
-        raise InvalidSpaceError("bounds_geometry must be a list of {x, z} points")
-    try:
-        # WebXR floor (x, z) with -z forward maps to our right-handed (x, y) = (x, -z).
-        boundary = [(float(p["x"]), -float(p["z"])) for p in pts]
-    except (KeyError, TypeError, ValueError):
-        raise InvalidSpaceError("every bounds_geometry point needs numeric x and z") from None
-    name = body.get("name") or ""
-    if not isinstance(name, str):
-        raise InvalidSpaceError("'name' must be a string")
-    return PhysicalSpace(boundary, body.get("obstacles") or (), name=name, buffer=params.buffer)
+class FloorPoint(BaseModel):
+    """A WebXR ``boundsGeometry`` point: the floor's x and z."""
+
+    model_config = ConfigDict(allow_inf_nan=False)
+    x: float
+    z: float
+
+
+class LayoutIn(BaseModel):
+    """A room layout in metres (``boundary`` and ``obstacles``), or a WebXR bounded floor
+    (``bounds_geometry``)."""
+
+    model_config = ConfigDict(allow_inf_nan=False)
+    name: Annotated[str, Field(max_length=200)] = ""
+    boundary: Annotated[list[Point], Field(max_length=MAX_VERTICES)] | None = None
+    obstacles: Annotated[
+        list[Annotated[list[Point], Field(max_length=MAX_VERTICES)]],
+        Field(max_length=MAX_OBSTACLES),
+    ] = Field(default_factory=list)
+    bounds_geometry: Annotated[list[FloorPoint], Field(max_length=MAX_VERTICES)] | None = None
+
+    @model_validator(mode="after")
+    def _one_outline(self) -> LayoutIn:
+        if (self.boundary is None) == (self.bounds_geometry is None):
+            raise ValueError("give either 'boundary' or 'bounds_geometry'")
+        outline = self.boundary or self.bounds_geometry or []
+        total = len(outline) + sum(len(o) for o in self.obstacles)
+        if total > MAX_VERTICES:
+            raise ValueError(f"the layout has {total} vertices; at most {MAX_VERTICES}")
+        return self
+
+    def outline(self) -> list[Point]:
+        if self.bounds_geometry is not None:
+            # WebXR floor (x, z) with -z forward maps to our right-handed (x, y) = (x, -z).
+            return [(p.x, -p.z) for p in self.bounds_geometry]
+        return list(self.boundary or [])
+
+
+def build_space(layout: LayoutIn, params: ControllerParams) -> PhysicalSpace:
+    return PhysicalSpace(layout.outline(), layout.obstacles, name=layout.name, buffer=params.buffer)
 
 
 def skeleton_view(table: SkeletonTable) -> dict[str, Any]:
@@ -47,15 +80,28 @@ def skeleton_view(table: SkeletonTable) -> dict[str, Any]:
     }
 
 
-@router.post("", status_code=201)
-async def create_space(body: Layout, svc: ServiceDep) -> dict[str, Any]:
-    params = ControllerParams()
+async def _space(layout: LayoutIn, params: ControllerParams) -> PhysicalSpace:
     try:
-        space = build_space(body, params)
+        return await asyncio.to_thread(build_space, layout, params)
     except RdwError as exc:
         raise HTTPException(422, str(exc)) from None
+
+
+def refused(exc: BuildRefusedError) -> HTTPException:
+    if exc.busy:
+        return HTTPException(503, str(exc), headers={"Retry-After": "30"})
+    return HTTPException(422, str(exc))
+
+
+@router.post("", status_code=201)
+async def create_space(layout: LayoutIn, svc: ServiceDep, _: WriterDep) -> dict[str, Any]:
+    params = ControllerParams()
+    space = await _space(layout, params)
     t0 = time.perf_counter()
-    table = await asyncio.to_thread(SkeletonTable.build, space, params)
+    try:
+        table = await svc.build_table(space, params)
+    except BuildRefusedError as exc:
+        raise refused(exc) from None
     build_ms = (time.perf_counter() - t0) * 1e3
     space_id = "sp_" + secrets.token_hex(6)
     info = {
@@ -77,42 +123,50 @@ async def create_space(body: Layout, svc: ServiceDep) -> dict[str, Any]:
 
 
 @router.post("/validate")
-async def validate_space(body: Layout) -> dict[str, Any]:
-    """Check a layout and preview its skeleton scores without storing anything."""
+async def validate_space(layout: LayoutIn, svc: ServiceDep, _: WriterDep) -> dict[str, Any]:
+    """Check a layout and its build cost; preview its skeleton when that is cheap."""
     params = ControllerParams()
     try:
-        space = build_space(body, params)
-    except RdwError as exc:
+        space = await asyncio.to_thread(build_space, layout, params)
+        cost = svc.check_cost(space, params, svc.settings.max_build_cost)
+    except (RdwError, RoomError) as exc:
         return {"valid": False, "error": str(exc)}
-    table = await asyncio.to_thread(SkeletonTable.build, space, params)
-    return {
+    out: dict[str, Any] = {
         "valid": True,
         "area": space.area,
+        "build_cost": cost,
         "boundary": space.boundary.tolist(),
         "obstacles": [o.tolist() for o in space.obstacles],
-        "skeleton": skeleton_view(table),
+        "skeleton": None,
     }
-
-
-@router.get("")
-async def list_spaces(svc: ServiceDep) -> list[dict[str, Any]]:
-    return await asyncio.to_thread(svc.store.spaces)
-
-
-@router.get("/{space_id}")
-async def get_space(space_id: str, svc: ServiceDep) -> dict[str, Any]:
-    row = await asyncio.to_thread(svc.store.space, space_id)
-    if row is None:
-        raise HTTPException(404, f"no space {space_id}")
-    out = {"id": row["id"], "name": row["name"], **row["layout"], **row["info"]}
-    table = svc.tables.get(row["table_key"])
-    if table is not None:
+    if cost <= svc.settings.max_preview_cost:
+        try:
+            table = await svc.build_table(space, params, budget=svc.settings.max_preview_cost)
+        except BuildRefusedError as exc:
+            raise refused(exc) from None
         out["skeleton"] = skeleton_view(table)
     return out
 
 
-@router.delete("/{space_id}", status_code=204, dependencies=[Depends(admin)])
-async def delete_space(space_id: str, svc: ServiceDep) -> Response:
+@router.get("")
+async def list_spaces(svc: ServiceDep, _: ReaderDep) -> list[dict[str, Any]]:
+    return await asyncio.to_thread(svc.store.spaces)
+
+
+@router.get("/{space_id}")
+async def get_space(space_id: str, svc: ServiceDep, _: ReaderDep) -> dict[str, Any]:
+    row = await asyncio.to_thread(svc.store.space, space_id)
+    if row is None:
+        raise HTTPException(404, f"no space {space_id}")
+    out = {"id": row["id"], "name": row["name"], **row["layout"], **row["info"]}
+    # Deleted meanwhile, or too costly to rebuild (an older format): the layout alone.
+    with contextlib.suppress(RoomError, RdwError):
+        out["skeleton"] = skeleton_view(await svc.table_for(space_id, ControllerParams()))
+    return out
+
+
+@router.delete("/{space_id}", status_code=204)
+async def delete_space(space_id: str, svc: ServiceDep, _: WriterDep) -> Response:
     if await asyncio.to_thread(svc.store.space, space_id) is None:
         raise HTTPException(404, f"no space {space_id}")
     if svc.space_in_use(space_id):

@@ -1,7 +1,9 @@
-"""The asyncio shell: owns the clock, the sockets, the store and the worker thread.
+"""The asyncio shell: owns the clock, the sockets, the store and the worker pools.
 
 Rooms are pure (:mod:`server.room`); this module feeds them messages with ``now`` and
-carries out the effects they return.
+carries out the effects they return. Controller decisions run in worker processes, one at
+a time per room (its lane) and never longer than the reset deadline before a safe heading
+goes out instead; table builds run in a pool of their own, under a cost budget.
 """
 
 from __future__ import annotations
@@ -11,13 +13,13 @@ import contextlib
 import logging
 import secrets
 import time
-from concurrent.futures import ThreadPoolExecutor
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
 from rdw_core.errors import TableMismatchError
 from rdw_core.params import ControllerParams
-from rdw_core.skeleton import SkeletonTable, table_key
+from rdw_core.skeleton import SkeletonTable, build_cost, table_key
 from rdw_core.space import PhysicalSpace
 from server.errors import CloseCode, ErrorCode, RoomError
 from server.room.effects import Close, DecideReset, DecideSegment, Effect, Log, Send
@@ -25,35 +27,59 @@ from server.room.messages import Error, encode
 from server.room.room import Room
 from server.room.state import RoomConfig
 from server.room.tokens import SeatSigner
+from server.shell import workers
 from server.shell.connection import Connection
 from server.shell.metrics import Metrics
+from server.shell.pools import PoolFullError, WorkerPool
 from server.shell.settings import Settings
 from server.shell.store import Store, load_or_create_secret
+from server.shell.workers import UserSpec
 
 log = logging.getLogger("fairwalk")
+
+
+class BuildRefusedError(RoomError):
+    """A table build over the cost budget, or with the build queue full."""
+
+    def __init__(self, message: str, *, busy: bool = False) -> None:
+        super().__init__(message)
+        self.busy = busy
 
 
 @dataclass
 class LiveRoom:
     room: Room
+    owner: str | None = None  # the API key that created it, for quotas
     conns: dict[str, Connection] = field(default_factory=dict)
+    spectators: int = 0
     event_seq: int = 0
     tasks: set[asyncio.Task[None]] = field(default_factory=set)
+    # The room's decisions run one at a time, in order; other rooms' never wait on them.
+    lane: asyncio.Lock = field(default_factory=asyncio.Lock)
 
 
 class Service:
     def __init__(self, settings: Settings) -> None:
         self.settings = settings
-        self.store = Store(
-            settings.data_dir / "fairwalk.sqlite3", batch_interval=settings.log_batch_interval
-        )
+        db_path = settings.data_dir / "fairwalk.sqlite3"
+        self.store = Store(db_path, commit_interval=settings.commit_interval)
         self.signer = SeatSigner(
             load_or_create_secret(settings.data_dir), lambda: secrets.token_hex(8)
         )
         self.rooms: dict[str, LiveRoom] = {}
         self.metrics = Metrics()
         self.tables: dict[str, SkeletonTable] = {}
-        self.executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="fairwalk-decide")
+        self._building: dict[str, asyncio.Future[SkeletonTable]] = {}
+        self.decisions = WorkerPool(
+            "decision", settings.decision_workers, str(db_path), timeout=settings.decision_timeout
+        )
+        self.builds = WorkerPool(
+            "build",
+            settings.build_workers,
+            str(db_path),
+            timeout=settings.build_timeout,
+            max_waiting=settings.max_pending_builds,
+        )
         self._t0_wall = time.time()
         self._t0_mono = time.monotonic()
         self._ticker: asyncio.Task[None] | None = None
@@ -67,6 +93,7 @@ class Service:
     # -- life cycle ----------------------------------------------------------------------
 
     async def start(self) -> None:
+        self.decisions.warm()
         self._ticker = asyncio.create_task(self._tick_loop(), name="fairwalk-tick")
 
     async def drain(self) -> None:
@@ -92,7 +119,12 @@ class Service:
             with contextlib.suppress(asyncio.CancelledError):
                 await self._ticker
         await self.drain()
-        self.executor.shutdown(wait=True)
+        # Running builds and decisions are stopped, not waited for: a build can take minutes.
+        for live in self.rooms.values():
+            for task in list(live.tasks):
+                task.cancel()
+        self.decisions.close()
+        self.builds.close()
         await asyncio.to_thread(self.store.close)
 
     async def _tick_loop(self) -> None:
@@ -108,32 +140,77 @@ class Service:
                     self.dispatch(live, live.room.tick(now))
                 except Exception:  # one broken room must not stop the others' clocks
                     log.exception("tick failed in room %s", live.room.room_id)
+                if live.room.closed:  # closed itself (empty past its time to live)
+                    self.rooms.pop(live.room.room_id, None)
+                    self.store.set_room_state(live.room.room_id, "closed", now)
 
     # -- spaces and tables ---------------------------------------------------------------
 
-    def table_for(self, space_id: str, params: ControllerParams) -> SkeletonTable:
-        """The skeleton table of a stored space for ``params`` (built once, then cached)."""
-        row = self.store.space(space_id)
+    async def space_of(self, space_id: str, params: ControllerParams) -> tuple[Any, PhysicalSpace]:
+        """A stored space's row and geometry (read and validated off the event loop)."""
+        row = await asyncio.to_thread(self.store.space, space_id)
         if row is None:
             raise RoomError(f"no space {space_id}")
-        space = PhysicalSpace.from_dict(row["layout"], buffer=params.buffer)
+        space = await asyncio.to_thread(
+            PhysicalSpace.from_dict, row["layout"], buffer=params.buffer
+        )
+        return row, space
+
+    async def table_for(self, space_id: str, params: ControllerParams) -> SkeletonTable:
+        """The skeleton table of a stored space for ``params``: cached, loaded, or built in
+        the build pool when its estimated cost is within the budget."""
+        row, space = await self.space_of(space_id, params)
         key = table_key(space, params)
         table = self.tables.get(key)
+        if table is not None:
+            return table
+        if row["table_key"] == key:
+            # A table written by an older version of the format is built again below.
+            with contextlib.suppress(TableMismatchError):
+                table = await asyncio.to_thread(
+                    SkeletonTable.from_bytes, row["table"], space, params
+                )
         if table is None:
-            table = self._stored_table(row, space, params, key)
-            self.tables[key] = table
+            table = await self.build_table(space, params)
+            blob = table.to_bytes()
+            if row["table_key"] == key:
+                stored = self.store.replace_space_table(space_id, blob)
+            else:  # other parameters than the space's own: the workers read it from here
+                stored = self.store.put_table(key, space.to_dict(), blob)
+            await asyncio.wrap_future(stored)
+        self.tables[key] = table
         return table
 
-    @staticmethod
-    def _stored_table(
-        row: dict[str, Any], space: PhysicalSpace, params: ControllerParams, key: str
+    def check_cost(self, space: PhysicalSpace, params: ControllerParams, budget: float) -> float:
+        cost = build_cost(space, params)
+        if cost > budget:
+            raise BuildRefusedError(
+                f"the skeleton table would cost {cost:.3g} units (cells x headings x "
+                f"candidates x edges); the budget is {budget:.3g}: use a smaller or simpler "
+                f"layout, or a coarser delta or fewer orientations"
+            )
+        return cost
+
+    async def build_table(
+        self, space: PhysicalSpace, params: ControllerParams, budget: float | None = None
     ) -> SkeletonTable:
-        if row["table_key"] == key:
-            try:
-                return SkeletonTable.from_bytes(row["table"], space, params)
-            except TableMismatchError:
-                pass  # written by an older version of the format: build it again
-        return SkeletonTable.build(space, params)
+        """Build a table in the build pool (one build per key at a time)."""
+        self.check_cost(space, params, self.settings.max_build_cost if budget is None else budget)
+        key = table_key(space, params)
+        running = self._building.get(key)
+        if running is None:
+            running = asyncio.ensure_future(self._build(space, params))
+            self._building[key] = running
+            running.add_done_callback(lambda _: self._building.pop(key, None))
+        return await asyncio.shield(running)
+
+    async def _build(self, space: PhysicalSpace, params: ControllerParams) -> SkeletonTable:
+        try:
+            blob, seconds = await self.builds.run(workers.build_table, space.to_dict(), params)
+        except PoolFullError as exc:
+            raise BuildRefusedError(f"the table builder is busy: {exc}", busy=True) from None
+        self.metrics.build_seconds.observe(seconds)
+        return await asyncio.to_thread(SkeletonTable.from_bytes, blob, space, params)
 
     def space_in_use(self, space_id: str) -> bool:
         return any(
@@ -144,9 +221,10 @@ class Service:
 
     # -- rooms ---------------------------------------------------------------------------
 
-    def create_room(
+    async def create_room(
         self,
         *,
+        owner: str | None,
         method: str,
         max_players: int,
         target_mode: str,
@@ -159,6 +237,10 @@ class Service:
             reconnect_grace=self.settings.reconnect_grace,
             reset_timeout=self.settings.reset_timeout,
             pose_log_hz=self.settings.pose_log_hz,
+            max_walk_speed=self.settings.max_walk_speed,
+            max_turn_rate=self.settings.max_turn_rate,
+            reset_heading_tolerance=self.settings.reset_heading_tolerance,
+            empty_ttl=self.settings.empty_room_ttl,
         )
         now = self.now()
         seed = secrets.randbits(63)
@@ -172,12 +254,22 @@ class Service:
             config=room_config,
             seed=seed,
         )
-        live = LiveRoom(room)
+        live = LiveRoom(room, owner=owner)
         self.rooms[room_id] = live
-        self.store.put_room(room_id, config, "live", now)
         # The seed goes into the log, so a study can replay the room's random targets.
         self._log(live, Log("room_created", None, {**config, "seed": seed}), now)
+        # Stored before the 201 goes out: a list read right after it finds the room.
+        await asyncio.wrap_future(self.store.put_room(room_id, config, "live", now))
         return live
+
+    def check_room_quota(self, owner: str | None) -> None:
+        if len(self.rooms) >= self.settings.max_rooms:
+            raise RoomError(f"the service already has {self.settings.max_rooms} live rooms")
+        mine = sum(1 for live in self.rooms.values() if live.owner == owner)
+        if owner is not None and mine >= self.settings.max_rooms_per_key:
+            raise RoomError(
+                f"this key already has {mine} live rooms (quota {self.settings.max_rooms_per_key})"
+            )
 
     def close_room(self, room_id: str) -> None:
         live = self.rooms.pop(room_id)
@@ -233,26 +325,67 @@ class Service:
         self.dispatch(live, live.room.disconnect(conn.player_id, self.now()))
         self._log(live, Log("slow_consumer", conn.player_id, {}), self.now())
 
-    async def _off_loop(self, kind: str, fn: Any, *args: Any) -> Any:
-        """Run a controller call on the worker thread, timing it for /metrics."""
-        t0 = time.perf_counter()
-        result = await asyncio.get_running_loop().run_in_executor(self.executor, fn, *args)
-        self.metrics.decision_seconds[kind].observe(time.perf_counter() - t0)
-        return result
+    async def _in_lane(self, live: LiveRoom, kind: str, fn: Callable[..., Any], *args: Any) -> Any:
+        """Run a controller call in a worker, after the room's earlier calls; timed."""
+        async with live.lane:
+            t0 = time.perf_counter()
+            result = await self.decisions.run(fn, *args)
+            self.metrics.decision_seconds[kind].observe(time.perf_counter() - t0)
+            return result
 
     async def _decide_reset(self, live: LiveRoom, eff: DecideReset) -> None:
         room = live.room
-        decisions = await self._off_loop("reset", eff.run)
+        users = tuple(UserSpec.of(u) for u in eff.users)
+        call = asyncio.ensure_future(
+            self._in_lane(live, "reset", workers.decide_reset, room.method, room.params, users)
+        )
+        try:
+            decisions = await asyncio.wait_for(
+                asyncio.shield(call), self.settings.decision_deadline
+            )
+        except TimeoutError:
+            # Players are walking toward a wall: a safe heading now beats the best one late.
+            self.metrics.fallback_resets += 1
+            log.warning("room %s: reset %d fell back", room.room_id, eff.reset_id)
+            self.dispatch(live, room.fall_back(eff.reset_id, self.now()))
+            decisions = await self._settle(room.room_id, call)
+            if decisions is None:
+                return
+        except Exception:
+            log.exception("room %s: reset decision failed", room.room_id)
+            self.dispatch(live, room.fall_back(eff.reset_id, self.now()))
+            return
         self.dispatch(live, room.apply_reset_decisions(eff.reset_id, decisions, self.now()))
 
     async def _decide_segment(self, live: LiveRoom, eff: DecideSegment) -> None:
         room = live.room
-        decision = await self._off_loop("segment", eff.run)
-        self.dispatch(
-            live, room.apply_segment_decision(eff.player_id, eff.segment, decision, self.now())
+        call = self._in_lane(
+            live, "segment", workers.decide_segment, room.method, room.params, UserSpec.of(eff.user)
         )
+        decision = await self._settle(room.room_id, asyncio.ensure_future(call))
+        if decision is not None:
+            self.dispatch(
+                live,
+                room.apply_segment_decision(eff.player_id, eff.segment, decision, self.now()),
+            )
 
-    def send_error(self, conn: Connection, code: ErrorCode, message: str) -> None:
-        """An ``error`` straight from the shell (not from a room), counted like the others."""
-        conn.push(encode(Error(code=code, message=message)))
+    @staticmethod
+    async def _settle(room_id: str, call: asyncio.Future[Any]) -> Any:
+        """The result of a controller call, or None (logged) if it failed or timed out:
+        a room keeps its neutral gains rather than going down with a worker."""
+        try:
+            return await call
+        except asyncio.CancelledError:
+            raise
+        except Exception:
+            log.exception("room %s: a controller call failed", room_id)
+            return None
+
+    def send_error(
+        self, conn: Connection, code: ErrorCode, message: str, live: LiveRoom | None = None
+    ) -> None:
+        """An ``error`` straight from the shell (not from a room), counted like the others;
+        a player whose queue is full is dropped, as for any other message."""
         self.metrics.errors_sent += 1
+        if not conn.push(encode(Error(code=code, message=message))) and live is not None:
+            self._drop_slow(live, conn)

@@ -9,6 +9,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
+import math
 import time
 from typing import Any
 
@@ -27,20 +28,31 @@ log = logging.getLogger("fairwalk")
 
 
 class RateLimiter:
-    """Token bucket: ``rate`` messages a second with a burst of two seconds' worth."""
+    """Token bucket: ``rate`` messages a second with a burst of two seconds' worth.
+
+    ``strikes`` counts messages over the limit in the current run of them; a calm second
+    forgives them, so only a client that keeps flooding is closed.
+    """
+
+    FORGIVE_AFTER = 1.0
 
     def __init__(self, rate: float) -> None:
         self.rate = rate
         self.tokens = 2 * rate
         self.last = time.monotonic()
         self.strikes = 0
+        self.last_strike = -math.inf
 
     def allow(self, now: float) -> bool:
         self.tokens = min(2 * self.rate, self.tokens + (now - self.last) * self.rate)
         self.last = now
         if self.tokens >= 1:
             self.tokens -= 1
+            if now - self.last_strike >= self.FORGIVE_AFTER:
+                self.strikes = 0
             return True
+        self.strikes += 1
+        self.last_strike = now
         return False
 
 
@@ -48,9 +60,39 @@ async def spectate(
     service: Service, websocket: WebSocket, room_id: str, interval: float = 0.1
 ) -> None:
     """A read-only stream of room snapshots, ten a second, until the client leaves."""
+    live = service.rooms.get(room_id)
+    if live is not None and live.spectators >= service.settings.max_spectators:
+        await websocket.accept()
+        await _refuse(
+            websocket,
+            ErrorCode.SPECTATORS_FULL,
+            f"the room already has {service.settings.max_spectators} spectators",
+            CloseCode.POLICY,
+        )
+        return
     await websocket.accept()
+    if live is not None:
+        live.spectators += 1
+    # Frames from a spectator mean nothing, but must be read: unread, they stall the
+    # socket's keepalive and the spectator is dropped as dead.
+    reader = asyncio.create_task(_discard_frames(websocket))
     try:
-        while True:
+        await _stream_snapshots(service, websocket, room_id, interval, reader)
+    finally:
+        reader.cancel()
+        if live is not None:
+            live.spectators -= 1
+
+
+async def _stream_snapshots(
+    service: Service,
+    websocket: WebSocket,
+    room_id: str,
+    interval: float,
+    reader: asyncio.Task[None],
+) -> None:
+    try:
+        while not reader.done():
             live = service.rooms.get(room_id)
             if live is None:
                 await websocket.send_text(encode_json({"type": "closed", "room_id": room_id}))
@@ -64,6 +106,12 @@ async def spectate(
             await asyncio.sleep(interval)
     except (WebSocketDisconnect, RuntimeError, TimeoutError, OSError):
         return
+
+
+async def _discard_frames(websocket: WebSocket) -> None:
+    with contextlib.suppress(WebSocketDisconnect, RuntimeError, OSError):
+        while await _receive_frame(websocket) is not None:
+            pass
 
 
 async def player_session(service: Service, websocket: WebSocket, room_id: str) -> None:
@@ -134,16 +182,17 @@ async def _pump(service: Service, live: LiveRoom, conn: Connection) -> None:
                 conn,
                 ErrorCode.FRAME_TOO_LARGE,
                 f"frames are limited to {service.settings.max_frame} bytes",
+                live,
             )
             conn.close(CloseCode.TOO_BIG)
             return
         if not limiter.allow(time.monotonic()):
-            limiter.strikes += 1
             if limiter.strikes == 1 or limiter.strikes % 50 == 0:
                 service.send_error(
                     conn,
                     ErrorCode.RATE_LIMITED,
                     f"over {service.settings.max_messages_per_second:g} messages/s",
+                    live,
                 )
             if limiter.strikes > 200:
                 conn.close(CloseCode.RATE_LIMITED)
@@ -152,7 +201,7 @@ async def _pump(service: Service, live: LiveRoom, conn: Connection) -> None:
         try:
             message = parse_client_message(raw)
         except ProtocolError as exc:
-            service.send_error(conn, exc.code, exc.message)
+            service.send_error(conn, exc.code, exc.message, live)
             continue
         if live.room.closed:
             return
@@ -161,7 +210,7 @@ async def _pump(service: Service, live: LiveRoom, conn: Connection) -> None:
         except Exception:  # a bug in one message must not take the room down
             log.exception("room %s failed on a message", live.room.room_id)
             service.send_error(
-                conn, ErrorCode.INVALID_MESSAGE, "the server could not apply that message"
+                conn, ErrorCode.INVALID_MESSAGE, "the server could not apply that message", live
             )
             continue
         service.dispatch(live, effects)

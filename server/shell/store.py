@@ -1,7 +1,9 @@
 """SQLite store (WAL): spaces with their skeleton tables, rooms, and each room's event log.
 
 All writes go through one writer thread that owns the write connection and commits queued
-work in batches, so the event loop never waits on the disk. Reads open their own
+work in groups, so the event loop never waits on the disk. A group closes when the queue is
+empty or ``commit_interval`` after it opened, whichever is first: under any load the log is
+committed at least that often, which bounds what a crash can lose. Reads open their own
 connection in the calling thread (WAL lets them run beside the writer).
 """
 
@@ -12,6 +14,7 @@ import queue
 import secrets
 import sqlite3
 import threading
+import time
 from collections.abc import Callable, Iterator
 from concurrent.futures import Future
 from pathlib import Path
@@ -28,6 +31,11 @@ CREATE TABLE IF NOT EXISTS spaces (
     table_key TEXT NOT NULL,
     info TEXT NOT NULL,
     created REAL NOT NULL
+);
+CREATE TABLE IF NOT EXISTS tables (
+    key TEXT PRIMARY KEY,
+    layout TEXT NOT NULL,
+    blob BLOB NOT NULL
 );
 CREATE TABLE IF NOT EXISTS rooms (
     id TEXT PRIMARY KEY,
@@ -51,10 +59,10 @@ _STOP = object()
 
 
 class Store:
-    def __init__(self, path: Path, *, batch_interval: float = 0.05) -> None:
+    def __init__(self, path: Path, *, commit_interval: float = 0.05) -> None:
         self.path = path
         path.parent.mkdir(parents=True, exist_ok=True)
-        self._batch_interval = batch_interval
+        self._commit_interval = commit_interval
         self._queue: queue.Queue[Any] = queue.Queue()
         conn = self._connect()
         conn.executescript(SCHEMA)
@@ -75,15 +83,13 @@ class Store:
         conn = self._connect()
         stop = False
         while not stop:
-            item = self._queue.get()
-            batch = [item]
-            try:
-                while True:
-                    batch.append(self._queue.get(timeout=self._batch_interval))
-                    if len(batch) >= 2000:
-                        break
-            except queue.Empty:
-                pass
+            batch = [self._queue.get()]
+            closes = time.monotonic() + self._commit_interval
+            while time.monotonic() < closes:
+                try:
+                    batch.append(self._queue.get_nowait())
+                except queue.Empty:
+                    break
             futures: list[tuple[Future[Any], Any]] = []
             with conn:
                 for work in batch:
@@ -154,6 +160,21 @@ class Store:
             lambda conn: conn.execute("INSERT INTO spaces VALUES (?, ?, ?, ?, ?, ?, ?)", row)
         )
 
+    def put_table(self, key: str, layout: dict[str, Any], table: bytes) -> Future[Any]:
+        """A table built for parameters other than the space's stored one, for the workers."""
+        row = (key, orjson.dumps(layout).decode(), table)
+        return self.submit(
+            lambda conn: conn.execute("INSERT OR REPLACE INTO tables VALUES (?, ?, ?)", row)
+        )
+
+    def replace_space_table(self, space_id: str, table: bytes) -> Future[Any]:
+        """A space's table rebuilt in the current format (same key)."""
+        return self.submit(
+            lambda conn: conn.execute(
+                "UPDATE spaces SET table_blob = ? WHERE id = ?", (table, space_id)
+            )
+        )
+
     def delete_space(self, space_id: str) -> Future[Any]:
         return self.submit(
             lambda conn: conn.execute("DELETE FROM spaces WHERE id = ?", (space_id,))
@@ -217,9 +238,16 @@ class Store:
             "created": r["created"],
         }
 
-    def rooms(self) -> list[dict[str, Any]]:
+    def rooms(
+        self, state: str | None = None, limit: int = -1, offset: int = 0
+    ) -> list[dict[str, Any]]:
+        """Rooms oldest first, ``limit`` of them (-1: all) from ``offset``."""
+        where = "WHERE state = ?" if state is not None else ""
+        args = ((state,) if state is not None else ()) + (limit, offset)
         with self._read() as conn:
-            rows = conn.execute("SELECT * FROM rooms ORDER BY created").fetchall()
+            rows = conn.execute(
+                f"SELECT * FROM rooms {where} ORDER BY created, id LIMIT ? OFFSET ?", args
+            ).fetchall()
         return [_room_row(r) for r in rows]
 
     def room(self, room_id: str) -> dict[str, Any] | None:

@@ -1,0 +1,64 @@
+"""Process pools for the work that must not run on the event loop's process.
+
+Two pools of their own, so neither starves the other: decisions (short, per room, under a
+deadline) and table builds (long, bounded, refused when the queue is full). Both are
+pebble pools: a task past its timeout, or one still running at shutdown, is stopped by
+ending its worker (a thread cannot be stopped), and a worker that dies is replaced.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import multiprocessing
+from collections.abc import Callable
+from typing import Any
+
+import pebble
+
+from server.shell import workers
+
+# forkserver: workers are forked from a clean process that has imported the controller
+# once, never from the service's own (which holds threads and sockets).
+_CONTEXT = multiprocessing.get_context("forkserver")
+_CONTEXT.set_forkserver_preload(["server.shell.workers"])
+
+
+class PoolFullError(Exception):
+    """More tasks are waiting than the pool accepts."""
+
+
+class WorkerPool:
+    def __init__(
+        self, name: str, size: int, db_path: str, *, timeout: float, max_waiting: int = 1024
+    ) -> None:
+        self.name = name
+        self.size = size
+        self.timeout = timeout
+        self.max_waiting = max_waiting
+        self.waiting = 0
+        self._pool = pebble.ProcessPool(
+            max_workers=size,
+            initializer=workers.init_worker,
+            initargs=(db_path,),
+            context=_CONTEXT,
+        )
+
+    def warm(self) -> None:
+        """Start every worker now rather than at the first decision."""
+        for _ in range(self.size):
+            self._pool.submit(workers.worker_pid, None)
+
+    async def run(self, fn: Callable[..., Any], *args: Any) -> Any:
+        """Run ``fn(*args)`` in a worker; cancelling the caller stops the worker's task."""
+        if self.waiting >= self.max_waiting:
+            raise PoolFullError(f"{self.waiting} {self.name} tasks are already waiting")
+        self.waiting += 1
+        try:
+            return await asyncio.wrap_future(self._pool.submit(fn, self.timeout, *args))
+        finally:
+            self.waiting -= 1
+
+    def close(self) -> None:
+        """Stop every worker, running or not (called at shutdown)."""
+        self._pool.stop()  # type: ignore[no-untyped-call]
+        self._pool.join(timeout=5)
