@@ -17,25 +17,23 @@ from rdw_core.space import PhysicalSpace
 from server.shell.service import Service
 from server.shell.settings import Settings
 from tests.live_server import LiveServer, live_server
-from tests.wsclient import Player, ahttp, connect, http, new_room, new_space, run, seat
+from tests.wsclient import (
+    Player,
+    ahttp,
+    connect,
+    http,
+    new_room,
+    new_space,
+    run,
+    seat,
+    walk_to_wall,
+)
 
 
 @pytest.fixture
 def srv(tmp_path: Path) -> Iterator[LiveServer]:
     with live_server(tmp_path, reset_timeout=1.5, hello_timeout=0.5, seat_ttl=3.0) as s:
         yield s
-
-
-async def walk_to_wall(p: Player, y: float = 1.5) -> None:
-    """Walk +x from the middle of a 3 m room at 1 m/s, 20 poses a second, until reset."""
-    x = 1.5
-    for _ in range(60):
-        x += 0.05
-        await p.pose(x, y, 0.0, x, 0.0)
-        await asyncio.sleep(0.05)
-        await p.poll()
-        if any(m["type"] == "reset" for m in p.received):
-            return
 
 
 async def join_three(srv: LiveServer) -> tuple[str, list[Player]]:

@@ -5,6 +5,8 @@ from __future__ import annotations
 import asyncio
 import json
 import math
+import urllib.error
+import urllib.request
 from typing import Any
 
 import websockets
@@ -23,6 +25,24 @@ async def ahttp(
     method: str, url: str, body: Any = None, headers: dict[str, str] | None = None
 ) -> tuple[int, Any]:
     return await asyncio.to_thread(http, method, url, body, headers)
+
+
+def raw_http(
+    method: str, url: str, data: bytes, headers: dict[str, str] | None = None
+) -> tuple[int, Any]:
+    """A request with a body sent exactly as given (not JSON-encoded by us)."""
+    req = urllib.request.Request(
+        url,
+        data=data,
+        method=method,
+        headers={"Content-Type": "application/json", **(headers or {})},
+    )
+    try:
+        with urllib.request.urlopen(req, timeout=10) as r:
+            raw, status = r.read(), r.status
+    except urllib.error.HTTPError as exc:
+        raw, status = exc.read(), exc.code
+    return status, json.loads(raw) if raw else None
 
 
 OPEN: list[ClientConnection] = []
@@ -126,15 +146,19 @@ class Player:
         await self.ws.close()
 
 
-async def seat(base: str, room_id: str, space_id: str, name: str) -> dict[str, Any]:
+async def seat(
+    base: str, room_id: str, space_id: str, name: str, headers: dict[str, str] | None = None
+) -> dict[str, Any]:
     status, body = await ahttp(
-        "POST", f"{base}/v1/rooms/{room_id}/seats", {"name": name, "space_id": space_id}
+        "POST", f"{base}/v1/rooms/{room_id}/seats", {"name": name, "space_id": space_id}, headers
     )
     assert status == 201, body
     return body  # type: ignore[no-any-return]
 
 
-async def new_space(base: str, width: float, depth: float, name: str = "") -> str:
+async def new_space(
+    base: str, width: float, depth: float, name: str = "", headers: dict[str, str] | None = None
+) -> str:
     status, body = await ahttp(
         "POST",
         f"{base}/v1/spaces",
@@ -142,12 +166,25 @@ async def new_space(base: str, width: float, depth: float, name: str = "") -> st
             "name": name or f"{width}x{depth}",
             "boundary": [[0, 0], [width, 0], [width, depth], [0, depth]],
         },
+        headers,
     )
     assert status == 201, body
     return str(body["id"])
 
 
-async def new_room(base: str, **config: Any) -> str:
-    status, body = await ahttp("POST", f"{base}/v1/rooms", config)
+async def new_room(base: str, headers: dict[str, str] | None = None, **config: Any) -> str:
+    status, body = await ahttp("POST", f"{base}/v1/rooms", config, headers)
     assert status == 201, body
     return str(body["id"])
+
+
+async def walk_to_wall(p: Player, y: float = 1.5) -> None:
+    """Walk +x from the middle of a 3 m room at 1 m/s, 20 poses a second, until reset."""
+    x = 1.5
+    for _ in range(60):
+        x += 0.05
+        await p.pose(x, y, 0.0, x, 0.0)
+        await asyncio.sleep(0.05)
+        await p.poll()
+        if any(m["type"] == "reset" for m in p.received):
+            return

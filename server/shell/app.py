@@ -13,7 +13,6 @@ from fastapi.responses import JSONResponse
 
 from server.shell import routes_pages, routes_rooms, routes_spaces
 from server.shell.deps import parse_keys
-from server.shell.limits import BodyLimit
 from server.shell.service import Service
 from server.shell.settings import Settings
 
@@ -35,11 +34,12 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         title="FairWalk",
         version="0.1.0",
         lifespan=lifespan,
+        # Refused on the announced length, or as a streamed body passes it.
+        max_body_size=settings.max_body,
         description="Multi-user redirected walking for players in separate rooms.",
     )
     app.state.service = service
     app.state.api_keys = api_keys
-    app.add_middleware(BodyLimit, max_bytes=settings.max_body)
     if settings.cors_origins:
         app.add_middleware(
             CORSMiddleware,

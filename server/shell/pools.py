@@ -11,6 +11,7 @@ from __future__ import annotations
 import asyncio
 import multiprocessing
 from collections.abc import Callable
+from concurrent.futures.process import BrokenProcessPool
 from typing import Any
 
 import pebble
@@ -27,6 +28,10 @@ class PoolFullError(Exception):
     """More tasks are waiting than the pool accepts."""
 
 
+class PoolClosedError(Exception):
+    """The pool was stopped (the service is shutting down) before the task finished."""
+
+
 class WorkerPool:
     def __init__(
         self, name: str, size: int, db_path: str, *, timeout: float, max_waiting: int = 1024
@@ -36,6 +41,7 @@ class WorkerPool:
         self.timeout = timeout
         self.max_waiting = max_waiting
         self.waiting = 0
+        self.closed = False
         self._pool = pebble.ProcessPool(
             max_workers=size,
             initializer=workers.init_worker,
@@ -50,15 +56,27 @@ class WorkerPool:
 
     async def run(self, fn: Callable[..., Any], *args: Any) -> Any:
         """Run ``fn(*args)`` in a worker; cancelling the caller stops the worker's task."""
+        if self.closed:
+            raise PoolClosedError(f"the {self.name} pool is stopped")
         if self.waiting >= self.max_waiting:
             raise PoolFullError(f"{self.waiting} {self.name} tasks are already waiting")
         self.waiting += 1
         try:
             return await asyncio.wrap_future(self._pool.submit(fn, self.timeout, *args))
+        except (asyncio.CancelledError, BrokenProcessPool):
+            if self.closed:  # stopped under it, not cancelled by its caller
+                raise PoolClosedError(f"the {self.name} pool was stopped") from None
+            raise
         finally:
             self.waiting -= 1
 
     def close(self) -> None:
-        """Stop every worker, running or not (called at shutdown)."""
-        self._pool.stop()  # type: ignore[no-untyped-call]
-        self._pool.join(timeout=5)
+        """Stop every worker, running or not, without waiting (called at shutdown)."""
+        if not self.closed:
+            self.closed = True
+            self._pool.stop()  # type: ignore[no-untyped-call]
+
+    async def join(self) -> None:
+        """Wait (off the event loop) until the stopped workers are gone."""
+        self.close()
+        await asyncio.to_thread(self._pool.join, 5)

@@ -30,7 +30,7 @@ from server.room.tokens import SeatSigner
 from server.shell import workers
 from server.shell.connection import Connection
 from server.shell.metrics import Metrics
-from server.shell.pools import PoolFullError, WorkerPool
+from server.shell.pools import PoolClosedError, PoolFullError, WorkerPool
 from server.shell.settings import Settings
 from server.shell.store import Store, load_or_create_secret
 from server.shell.workers import UserSpec
@@ -101,6 +101,8 @@ class Service:
         if self._draining:
             return
         self._draining = True
+        # Uploads waiting on a build get a 503 now rather than holding the shutdown.
+        await self.builds.join()
         now = self.now()
         closing = []
         for live in list(self.rooms.values()):
@@ -123,8 +125,8 @@ class Service:
         for live in self.rooms.values():
             for task in list(live.tasks):
                 task.cancel()
-        self.decisions.close()
-        self.builds.close()
+        await self.decisions.join()
+        await self.builds.join()
         await asyncio.to_thread(self.store.close)
 
     async def _tick_loop(self) -> None:
@@ -209,6 +211,8 @@ class Service:
             blob, seconds = await self.builds.run(workers.build_table, space.to_dict(), params)
         except PoolFullError as exc:
             raise BuildRefusedError(f"the table builder is busy: {exc}", busy=True) from None
+        except PoolClosedError:
+            raise BuildRefusedError("the service is shutting down", busy=True) from None
         self.metrics.build_seconds.observe(seconds)
         return await asyncio.to_thread(SkeletonTable.from_bytes, blob, space, params)
 

@@ -1,0 +1,200 @@
+"""No room or request stalls another: decisions in worker processes under a deadline,
+table builds in a bounded pool under a cost budget, cheap checks first."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import threading
+import time
+from http.client import HTTPConnection
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from tests.live_server import live_server
+from tests.wsclient import (
+    Player,
+    ahttp,
+    http,
+    new_room,
+    new_space,
+    raw_http,
+    run,
+    seat,
+    walk_to_wall,
+)
+
+
+async def one_player(base: str, width: float = 3.0) -> tuple[str, Player]:
+    space = await new_space(base, width, 3)
+    room = await new_room(base, max_players=1)
+    s = await seat(base, room, space, "solo")
+    return room, await Player.join(s["ws_url"], seat_token=s["seat_token"])
+
+
+def test_resets_go_out_within_the_deadline_while_every_worker_is_busy(tmp_path: Path) -> None:
+    """Both decision workers run another room's expensive decisions: the reset still goes
+    out, with the safe heading, within the deadline, and the log and metrics say so."""
+    deadline = 0.2
+    with live_server(tmp_path, decision_workers=2, decision_deadline=deadline) as server:
+
+        async def scenario() -> None:
+            room, p = await one_player(server.http)
+            svc = server.service
+            loop = asyncio.get_running_loop()
+            for _ in range(2):  # stand-ins for a large room's decisions, 5 s each
+                asyncio.run_coroutine_threadsafe(svc.decisions.run(time.sleep, 5.0), loop)
+            await asyncio.sleep(0.3)
+            t0 = time.monotonic()
+            await walk_to_wall(p)
+            reset = await p.expect("reset", timeout=2)
+            waited = time.monotonic() - t0
+            assert waited < 3.0 + deadline  # the walk itself takes up to 3 s
+            assert isinstance(reset["heading"], float)
+            await p.finish_reset(reset)
+            assert (await p.expect("resume"))["reset_id"] == reset["reset_id"]
+            _, text = await ahttp("GET", f"{server.http}/metrics")
+            assert "fairwalk_fallback_resets_total 1" in text
+            _, events = await ahttp("GET", f"{server.http}/v1/rooms/{room}/events")
+            kinds = [json.loads(line)["kind"] for line in events.splitlines()]
+            assert kinds.index("reset_fallback") < kinds.index("reset") < kinds.index("resume")
+
+        run(scenario, 30)
+
+
+def test_a_busy_room_does_not_delay_another_rooms_reset(tmp_path: Path) -> None:
+    """One worker is held by another room's long decision; this room's reset is decided
+    by the other worker, well inside the deadline, with no fallback."""
+    with live_server(tmp_path, decision_workers=2, decision_deadline=1.0) as server:
+
+        async def scenario() -> None:
+            _, p = await one_player(server.http)
+            svc = server.service
+            loop = asyncio.get_running_loop()
+            asyncio.run_coroutine_threadsafe(svc.decisions.run(time.sleep, 5.0), loop)
+            await asyncio.sleep(0.3)
+            await walk_to_wall(p)
+            await p.expect("reset", timeout=2)
+            assert svc.metrics.fallback_resets == 0
+            assert svc.metrics.decision_seconds["reset"].n == 1
+            assert svc.metrics.decision_seconds["reset"].total < 1.0
+
+        run(scenario, 30)
+
+
+def test_layouts_are_refused_cheapest_check_first(tmp_path: Path) -> None:
+    with live_server(tmp_path, max_build_cost=1e5, max_body=1_000_000) as server:
+        base = server.http
+        square = [[0, 0], [5, 0], [5, 5], [0, 5]]
+        status, body = http("POST", f"{base}/v1/spaces", {"boundary": square})
+        assert status == 422 and "budget" in body["detail"] and "2.52e+05" in body["detail"]
+        # 20,000 obstacles are refused on their count, before any geometry.
+        tiny = [[[1, 1], [1.01, 1], [1.01, 1.01]]] * 20_000
+        t0 = time.perf_counter()
+        status, body = http("POST", f"{base}/v1/spaces", {"boundary": square, "obstacles": tiny})
+        assert time.perf_counter() - t0 < 1.0
+        assert status in (413, 422), body
+        status, body = announce_body(server.port, "/v1/spaces", 60_000_000)
+        assert status == 413, body
+        status, body = http("POST", f"{base}/v1/spaces", {"boundary": square, "name": "n" * 300})
+        assert status == 422 and "name" in body["detail"]
+        xr = {"bounds_geometry": [{"x": 0, "z": 0}, {"x": 1, "z": 0}, {"x": 1, "z": 1}]}
+        status, body = http("POST", f"{base}/v1/spaces", {**xr, "name": {"a": 1}})
+        assert status == 422 and "name" in body["detail"]
+        status, body = http("POST", f"{base}/v1/spaces/validate", {"boundary": square})
+        assert status == 200 and body["valid"] is False and "budget" in body["error"]
+
+
+def test_room_params_are_typed_and_bounded(tmp_path: Path) -> None:
+    with live_server(tmp_path) as server:
+        base = server.http
+        for params, field in [
+            ({"orientations": 2.5}, "orientations"),
+            ({"orientations": 1500}, "orientations"),
+            ({"k": 0}, "k"),
+            ({"nonsense": 1}, "nonsense"),
+        ]:
+            status, body = http("POST", f"{base}/v1/rooms", {"params": params})
+            assert status == 422 and f"params.{field}" in body["detail"], (params, body)
+        raw = b'{"params": {"orientations": Infinity}}'
+        status, body = raw_http("POST", f"{base}/v1/rooms", raw)
+        assert status == 422 and "orientations" in body["detail"]
+        sid = run_sync_space(base)
+        status, room = http("POST", f"{base}/v1/rooms", {})
+        raw = json.dumps({"name": "a", "space_id": sid, "speed": float("nan")}).encode()
+        status, body = raw_http("POST", f"{base}/v1/rooms/{room['id']}/seats", raw)
+        assert status == 422 and "speed" in body["detail"]
+
+
+def announce_body(port: int, path: str, length: int) -> tuple[int, Any]:
+    """Announce a body of ``length`` bytes and send none: the answer comes from the headers."""
+    conn = HTTPConnection("127.0.0.1", port, timeout=5)
+    try:
+        conn.putrequest("POST", path)
+        conn.putheader("Content-Type", "application/json")
+        conn.putheader("Content-Length", str(length))
+        conn.endheaders()
+        resp = conn.getresponse()
+        return resp.status, resp.read().decode()
+    finally:
+        conn.close()
+
+
+def run_sync_space(base: str) -> str:
+    status, body = http("POST", f"{base}/v1/spaces", {"boundary": [[0, 0], [3, 0], [3, 3], [0, 3]]})
+    assert status == 201
+    return str(body["id"])
+
+
+def test_builds_are_bounded_and_stopped_at_shutdown(tmp_path: Path) -> None:
+    """One build at a time: another while it runs is a 503 with Retry-After, reads are
+    not held up, and shutdown stops the running build (its upload gets a 503) at once."""
+    ring = np.linspace(0, 2 * np.pi, 64, endpoint=False)
+    big = {"boundary": np.c_[15 * np.cos(ring), 15 * np.sin(ring)].tolist()}  # ~10 s to build
+    other = {"boundary": [[0, 0], [4, 0], [4, 4], [0, 4]]}
+    server_cm = live_server(tmp_path, build_workers=1, max_pending_builds=1)
+    server = server_cm.__enter__()
+    first: list[tuple[int, Any]] = []
+    upload = threading.Thread(
+        target=lambda: first.append(http("POST", f"{server.http}/v1/spaces", big))
+    )
+    try:
+        upload.start()
+        time.sleep(0.5)
+        status, body = http("POST", f"{server.http}/v1/spaces", other)
+        assert status == 503 and "busy" in body["detail"]
+        t0 = time.perf_counter()
+        status, _ = http("GET", f"{server.http}/v1/spaces")
+        assert status == 200 and time.perf_counter() - t0 < 0.5
+    finally:
+        t0 = time.perf_counter()
+        server_cm.__exit__(None, None, None)
+        stopped_in = time.perf_counter() - t0
+        upload.join(timeout=10)
+    assert stopped_in < 2.0
+    assert first[0][0] == 503 and "shutting down" in first[0][1]["detail"]
+
+
+def test_a_decision_worker_that_dies_is_replaced(tmp_path: Path) -> None:
+    import os
+    import signal
+
+    with live_server(tmp_path) as server:
+
+        async def scenario() -> None:
+            _, p = await one_player(server.http)
+            svc = server.service
+            loop = asyncio.get_running_loop()
+            pid = await asyncio.wrap_future(
+                asyncio.run_coroutine_threadsafe(svc.decisions.run(os.getpid), loop)
+            )
+            os.kill(pid, signal.SIGKILL)
+            await asyncio.sleep(0.5)
+            await walk_to_wall(p)
+            reset = await p.expect("reset", timeout=3)
+            await p.finish_reset(reset)
+            await p.expect("resume")
+
+        run(scenario, 30)
