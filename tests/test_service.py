@@ -278,6 +278,8 @@ def test_restart_keeps_spaces_and_logs_and_says_rooms_were_interrupted(tmp_path:
     with live_server(tmp_path) as again:
         spaces = http("GET", f"{again.http}/v1/spaces")[1]
         assert [s["id"] for s in spaces] == [ids["space"]]
+        kept = http("GET", f"{again.http}/v1/spaces/{ids['space']}")[1]
+        assert len(kept["skeleton"]["positions"]) == spaces[0]["table"]["cells"] > 0
         assert http("GET", f"{again.http}/v1/rooms/{ids['room']}")[1]["state"] == "interrupted"
         events = http("GET", f"{again.http}/v1/rooms/{ids['room']}/events")[1]
         kinds = [json.loads(line)["kind"] for line in events.strip().splitlines()]

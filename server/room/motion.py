@@ -59,6 +59,7 @@ def on_pose(room: RoomState, player: Player, pose: Pose, now: float) -> list[Eff
     _track_physical(player, (px, py, ph), dt)
     if player.phase is not Phase.RESETTING:  # else the virtual pose stays frozen
         _track_virtual(player, virt, dt)
+    m.reported_virt = virt
     m.has_pose = True
     m.last_time = now
     effects: list[Effect] = []
@@ -93,14 +94,15 @@ def _plausible(
     m, cfg = player.motion, room.config
     if not m.has_pose:
         return "ok"
-    elapsed = max(0.0, now - m.last_time)
+    elapsed = max(0.0, now - m.refilled)
+    m.refilled = now
     walk, turn = cfg.max_walk_speed, cfg.max_turn_rate
     m.walk_allowance = min(walk * PLAUSIBLE_BURST, m.walk_allowance + walk * elapsed)
     m.turn_allowance = min(turn * PLAUSIBLE_BURST, m.turn_allowance + turn * elapsed)
     gain = room.params.gain_t_max
     step = max(
         math.hypot(phys[0] - m.phys[0], phys[1] - m.phys[1]),
-        math.hypot(virt[0] - m.virt[0], virt[1] - m.virt[1]) / gain,
+        math.hypot(virt[0] - m.reported_virt[0], virt[1] - m.reported_virt[1]) / gain,
     )
     spin = abs(math.remainder(phys[2] - m.phys[2], 2 * math.pi))
     if step <= m.walk_allowance + POSE_NOISE_M and spin <= m.turn_allowance + POSE_NOISE_RAD:

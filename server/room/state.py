@@ -62,7 +62,8 @@ class Motion:
     seq: int = -1
     has_pose: bool = False
     phys: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    virt: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    virt: tuple[float, float, float] = (0.0, 0.0, 0.0)  # frozen during a reset
+    reported_virt: tuple[float, float, float] = (0.0, 0.0, 0.0)  # as the client last said
     phys_velocity: tuple[float, float] = (0.0, 0.0)
     virt_speed: float = 0.0
     last_time: float = 0.0
@@ -71,6 +72,7 @@ class Motion:
     speed: float = 1.0  # virtual walking speed, from the last segment
     walk_allowance: float = 0.0  # metres a pose may still move (see motion._plausible)
     turn_allowance: float = 0.0  # radians a pose may still turn
+    refilled: float = 0.0  # when the allowances last grew
     refused_since: float | None = None
 
 

@@ -42,6 +42,7 @@ class WorkerPool:
         self.max_waiting = max_waiting
         self.waiting = 0
         self.closed = False
+        self._inflight: set[asyncio.Future[Any]] = set()
         self._pool = pebble.ProcessPool(
             max_workers=size,
             initializer=workers.init_worker,
@@ -61,19 +62,24 @@ class WorkerPool:
         if self.waiting >= self.max_waiting:
             raise PoolFullError(f"{self.waiting} {self.name} tasks are already waiting")
         self.waiting += 1
+        task = asyncio.wrap_future(self._pool.submit(fn, self.timeout, *args))
+        self._inflight.add(task)
         try:
-            return await asyncio.wrap_future(self._pool.submit(fn, self.timeout, *args))
+            return await task
         except (asyncio.CancelledError, BrokenProcessPool):
             if self.closed:  # stopped under it, not cancelled by its caller
                 raise PoolClosedError(f"the {self.name} pool was stopped") from None
             raise
         finally:
             self.waiting -= 1
+            self._inflight.discard(task)
 
     def close(self) -> None:
         """Stop every worker, running or not, without waiting (called at shutdown)."""
         if not self.closed:
             self.closed = True
+            for task in self._inflight:
+                task.cancel()  # a running pebble task is cancelled by ending its worker
             self._pool.stop()  # type: ignore[no-untyped-call]
 
     async def join(self) -> None:
