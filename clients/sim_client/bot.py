@@ -253,14 +253,11 @@ class Bot:
 
     async def _step(self, ws: ClientConnection, dt: float, now: float) -> None:
         w = self.walker
+        done = False
         if self.reset is not None:
             # Frozen in the world: only the physical heading turns, toward the reset heading.
             left = w.turn_physically(float(self.reset["heading"]), RESET_TURN_RATE * dt)
-            if abs(left) <= RESET_FACING and not self.reset_reported:
-                self.reset_reported = True
-                await ws.send(
-                    json.dumps({"type": "reset_done", "reset_id": self.reset["reset_id"]})
-                )
+            done = abs(left) <= RESET_FACING and not self.reset_reported
         else:
             if self.target is None and self.target_mode == "client":
                 self.target = random_turn_target(self.rng, *w.virtual)
@@ -285,6 +282,10 @@ class Bot:
             )
         )
         self.stats.poses_sent += 1
+        if done and self.reset is not None:
+            # After the pose that faces the reset heading: the server checks that pose.
+            self.reset_reported = True
+            await ws.send(json.dumps({"type": "reset_done", "reset_id": self.reset["reset_id"]}))
         if self.record:
             rid = int(self.reset["reset_id"]) if self.reset is not None else None
             self.samples.append(Sample(now, px, py, vx, vy, rid))

@@ -355,6 +355,8 @@ class Service:
             decisions = await self._settle(room.room_id, call)
             if decisions is None:
                 return
+        except PoolClosedError:
+            return  # shutting down
         except Exception:
             log.exception("room %s: reset decision failed", room.room_id)
             self.dispatch(live, room.fall_back(eff.reset_id, self.now()))
@@ -379,8 +381,8 @@ class Service:
         a room keeps its neutral gains rather than going down with a worker."""
         try:
             return await call
-        except asyncio.CancelledError:
-            raise
+        except PoolClosedError:
+            return None  # shutting down
         except Exception:
             log.exception("room %s: a controller call failed", room_id)
             return None
