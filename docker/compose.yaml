@@ -7,7 +7,10 @@ services:
     ports:
       - "8000:8000"
     environment:
-      FAIRWALK_ADMIN_TOKEN: ${FAIRWALK_ADMIN_TOKEN:-}
+      # 'server:<key>,read:<key>'. The container binds 0.0.0.0, so with no keys the
+      # service refuses to start unless FAIRWALK_INSECURE=1 (anyone could do anything).
+      FAIRWALK_API_KEYS: ${FAIRWALK_API_KEYS:-}
+      FAIRWALK_INSECURE: ${FAIRWALK_INSECURE:-}
       FAIRWALK_CORS_ORIGINS: ${FAIRWALK_CORS_ORIGINS:-}
     volumes:
       - fairwalk-data:/data
