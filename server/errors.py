@@ -37,6 +37,11 @@ class ErrorCode(enum.StrEnum):
     SLOW_CONSUMER = "slow_consumer"
     ROOM_CLOSED = "room_closed"
     SPECTATORS_FULL = "spectators_full"
+    EVENT_TOO_LARGE = "event_too_large"
+    EVENT_RATE_LIMITED = "event_rate_limited"
+    UNKNOWN_PLAYER = "unknown_player"
+    PROPS_TOO_LARGE = "props_too_large"
+    PROPS_CONFLICT = "props_conflict"
     RESET_MISSED = "reset_missed"
 
 

@@ -55,6 +55,11 @@ def test_bots_in_three_rooms_play_fairly_and_survive_a_drop(tmp_path: Path) -> N
                 by_reset.setdefault(s.reset_id, set()).add((s.vx, s.vy))
         assert all(len(v) == 1 for v in by_reset.values())
         assert st.segments == sorted(set(st.segments))
+    # The shared world: each bot saw the two others, never itself.
+    ids_all = {b.player_id for b in bots}
+    for b in bots:
+        assert b.stats.worlds > 0
+        assert b.stats.peers_seen == ids_all - {b.player_id}
     # Resets happened; every player of the room got every reset and its resume.
     ids = [set(b.stats.reset_received) for b in bots]
     assert len(ids[0]) >= 2

@@ -74,15 +74,36 @@ async def connect(url: str) -> ClientConnection:
 
 
 class Player:
-    """One headset: a WebSocket plus everything it has received."""
+    """One headset: a WebSocket whose frames a background task reads as they arrive (a
+    real headset never stops reading: unread frames would hold the socket back)."""
 
     def __init__(self, ws: ClientConnection) -> None:
         self.ws = ws
         self.received: list[dict[str, Any]] = []  # everything, in order
         self.pending: list[dict[str, Any]] = []  # not yet taken by expect()
+        self.world: dict[str, Any] | None = None  # the latest world snapshot
         self.seq = 0
         self.welcome: dict[str, Any] = {}
         self.last_pose = (0.0, 0.0, 0.0, 0.0, 0.0)
+        self._arrived = asyncio.Event()
+        self._closed: websockets.ConnectionClosed | None = None
+        self._reader = asyncio.create_task(self._read())
+
+    async def _read(self) -> None:
+        try:
+            async for raw in self.ws:
+                msg: dict[str, Any] = json.loads(raw)
+                self.received.append(msg)
+                if msg["type"] == "world":
+                    self.world = msg
+                    continue  # snapshots are kept as the latest, not queued
+                self.pending.append(msg)
+                self._arrived.set()
+        except websockets.ConnectionClosed as exc:
+            self._closed = exc
+        if self._closed is None:
+            self._closed = websockets.ConnectionClosedOK(None, None)
+        self._arrived.set()
 
     @classmethod
     async def join(cls, ws_url: str, **hello: Any) -> Player:
@@ -97,7 +118,9 @@ class Player:
     async def send_raw(self, raw: str | bytes) -> None:
         await self.ws.send(raw)
 
-    async def pose(self, x: float, y: float, heading: float, vx: float, vy: float) -> None:
+    async def pose(
+        self, x: float, y: float, heading: float, vx: float, vy: float, **extra: Any
+    ) -> None:
         self.seq += 1
         self.last_pose = (x, y, heading, vx, vy)
         await self.send(
@@ -106,6 +129,7 @@ class Player:
             t=0.0,
             physical={"x": x, "y": y, "heading": heading},
             virtual={"x": vx, "y": vy, "heading": heading},
+            **extra,
         )
 
     async def finish_reset(self, reset: dict[str, Any], seconds: float = 0.4) -> None:
@@ -119,28 +143,21 @@ class Player:
         await self.send(type="reset_done", reset_id=reset["reset_id"])
 
     async def expect(self, kind: str, timeout: float = 5.0) -> dict[str, Any]:
-        """The next message of ``kind`` not yet taken, waiting up to ``timeout``."""
-        for i, msg in enumerate(self.pending):
-            if msg["type"] == kind:
-                return self.pending.pop(i)
+        """The next message of ``kind`` not yet taken, waiting up to ``timeout``; raises
+        ``ConnectionClosed`` once the socket closed without one."""
         async with asyncio.timeout(timeout):
             while True:
-                got: dict[str, Any] = json.loads(await self.ws.recv())
-                self.received.append(got)
-                if got["type"] == kind:
-                    return got
-                self.pending.append(got)
+                for i, msg in enumerate(self.pending):
+                    if msg["type"] == kind:
+                        return self.pending.pop(i)
+                if self._closed is not None:
+                    raise self._closed
+                self._arrived.clear()
+                await self._arrived.wait()
 
     async def poll(self) -> None:
-        """Take whatever has arrived, without waiting."""
-        while True:
-            try:
-                raw = await asyncio.wait_for(self.ws.recv(), 0.001)
-            except TimeoutError:
-                return
-            msg = json.loads(raw)
-            self.received.append(msg)
-            self.pending.append(msg)
+        """Let frames that have arrived be read (they land in ``pending``)."""
+        await asyncio.sleep(0.001)
 
     async def close(self) -> None:
         await self.ws.close()

@@ -46,6 +46,8 @@ class BotStats:
     failed: bool = False
     reset_received: dict[int, float] = field(default_factory=dict)  # reset_id -> monotonic
     segments: list[int] = field(default_factory=list)
+    peers_seen: set[str] = field(default_factory=set)  # other players in world snapshots
+    worlds: int = 0
 
 
 @dataclass
@@ -220,6 +222,9 @@ class Bot:
             if rid not in self.stats.reset_received:  # a reconnect may deliver it again
                 self.stats.reset_received[rid] = time.monotonic()
                 self.stats.resets += 1
+        elif kind == "world":
+            self.stats.worlds += 1
+            self.stats.peers_seen.update(p["player_id"] for p in msg["players"])
         elif kind == "resume":
             if self.reset is not None and msg["reset_id"] == self.reset["reset_id"]:
                 self.reset = None

@@ -28,6 +28,42 @@ class PlayerInfo(_Out):
     connected: bool
 
 
+class Avatar(_Out):
+    """A head or hand in the game's 3D frame, as the player sent it."""
+
+    position: tuple[float, float, float]
+    orientation: tuple[float, float, float, float]
+
+
+class HandPose(Avatar):
+    side: Literal["left", "right"]
+
+
+class Pose2D(_Out):
+    x: float
+    y: float
+    heading: float
+
+
+class WorldPlayer(_Out):
+    """Another player as the shared world shows them: virtual state only (a player's
+    physical pose and room describe someone's home and are never relayed)."""
+
+    player_id: str
+    name: str
+    connected: bool
+    phase: Literal["idle", "walking", "resetting"]
+    seq: int
+    virtual: Pose2D
+    head: Avatar | None = None
+    hands: list[HandPose] | None = None
+
+
+class PropsState(_Out):
+    version: int
+    values: dict[str, Any]
+
+
 class Welcome(_Out):
     type: Literal["welcome"] = "welcome"
     protocol: int
@@ -42,6 +78,8 @@ class Welcome(_Out):
     players: list[PlayerInfo]
     reset_open: int | None
     segment: int
+    world: list[WorldPlayer]
+    props: PropsState
 
 
 class PlayerJoined(_Out):
@@ -98,13 +136,52 @@ class Pong(_Out):
     server_time: float
 
 
+class World(_Out):
+    """The other players, ``sync_hz`` times a second while anything changes."""
+
+    type: Literal["world"] = "world"
+    server_time: float
+    players: list[WorldPlayer]
+
+
+class GameEvent(_Out):
+    type: Literal["event"] = "event"
+    name: str
+    data: Any
+    sender: str
+    server_time: float
+
+
+class Props(_Out):
+    """The shared room properties after a change (or, to a refused writer, as they are)."""
+
+    type: Literal["props"] = "props"
+    version: int
+    values: dict[str, Any]
+    changed: dict[str, Any]
+    by: str | None
+
+
 class Error(_Out):
     type: Literal["error"] = "error"
     code: ErrorCode
     message: str
 
 
-ServerMessage = Welcome | PlayerJoined | PlayerLeft | Gains | Target | Reset | Resume | Pong | Error
+ServerMessage = (
+    Welcome
+    | PlayerJoined
+    | PlayerLeft
+    | Gains
+    | Target
+    | Reset
+    | Resume
+    | Pong
+    | World
+    | GameEvent
+    | Props
+    | Error
+)
 
 
 def encode(message: ServerMessage) -> str:

@@ -60,6 +60,7 @@ def on_pose(room: RoomState, player: Player, pose: Pose, now: float) -> list[Eff
     if player.phase is not Phase.RESETTING:  # else the virtual pose stays frozen
         _track_virtual(player, virt, dt)
     m.reported_virt = virt
+    player.head, player.hands = pose.head, pose.hands
     m.has_pose = True
     m.last_time = now
     effects: list[Effect] = []

@@ -7,10 +7,11 @@ Client messages are parsed by one pydantic ``TypeAdapter`` over a union discrimi
 
 from __future__ import annotations
 
-from typing import Annotated, Literal
+from typing import Annotated, Any, Literal
 
 import orjson
-from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError, field_validator
+from pydantic_core import PydanticCustomError
 
 from rdw_core.space import MAX_COORD
 from server.errors import ErrorCode, ProtocolError
@@ -40,12 +41,30 @@ class Pose2D(_Msg):
     heading: _ANGLE
 
 
+_UNIT = Annotated[float, Field(ge=-1.0, le=1.0)]
+
+
+class Head(_Msg):
+    """A tracked pose in the game's 3D frame: ``position`` in metres, ``orientation`` a
+    unit quaternion ``[x, y, z, w]``. Relayed to the other players as it is."""
+
+    position: tuple[_COORD, _COORD, _COORD]
+    orientation: tuple[_UNIT, _UNIT, _UNIT, _UNIT]
+
+
+class Hand(Head):
+    side: Literal["left", "right"]
+
+
 class Pose(_Msg):
     type: Literal["pose"]
     seq: Annotated[int, Field(ge=0, le=2**53)]
     t: _TIME
     physical: Pose2D
     virtual: Pose2D
+    # The virtual head (and hands) in 3D, for the other players' avatars; optional.
+    head: Head | None = None
+    hands: Annotated[list[Hand], Field(max_length=2)] | None = None
 
 
 class Target(_Msg):
@@ -71,11 +90,67 @@ class Bye(_Msg):
     type: Literal["bye"]
 
 
+# Limits of what the room relays, in bytes of compact JSON.
+MAX_EVENT_DATA = 1024
+MAX_PROPS = 16 * 1024
+_NAME = Annotated[str, Field(min_length=1, max_length=64)]
+
+
+class Event(_Msg):
+    """A game event (Photon's RaiseEvent): relayed to ``to``, or to everyone else."""
+
+    type: Literal["event"]
+    name: _NAME
+    data: Any = None
+    to: Annotated[str, Field(max_length=64)] | None = None
+
+    @field_validator("data")
+    @classmethod
+    def _small(cls, data: Any) -> Any:
+        _bounded(data, MAX_EVENT_DATA, "event data", ErrorCode.EVENT_TOO_LARGE)
+        return data
+
+
+class SetProps(_Msg):
+    """Change shared room properties (a null value removes a key); with ``expect``, only
+    if the properties are still at that version (compare-and-set)."""
+
+    type: Literal["set_props"]
+    props: Annotated[dict[_NAME, Any], Field(min_length=1, max_length=64)]
+    expect: Annotated[int, Field(ge=0, le=2**53)] | None = None
+
+    @field_validator("props")
+    @classmethod
+    def _small(cls, props: dict[str, Any]) -> dict[str, Any]:
+        _bounded(props, MAX_PROPS, "props", ErrorCode.PROPS_TOO_LARGE)
+        return props
+
+
+def _bounded(value: Any, limit: int, what: str, code: ErrorCode) -> None:
+    try:
+        size = len(orjson.dumps(value))
+    except TypeError as exc:  # nesting too deep, or a number JSON cannot hold
+        raise ValueError(f"{what} is not plain JSON: {exc}") from None
+    if size > limit:
+        # The error's type carries our code, so the reply names it (see _describe).
+        raise PydanticCustomError(
+            code.value,
+            "{what} is {size} bytes of JSON; at most {limit}",
+            {"what": what, "size": size, "limit": limit},
+        )
+
+
 ClientMessage = Annotated[
-    Hello | Pose | Target | ResetDone | Ping | Bye, Field(discriminator="type")
+    Hello | Pose | Target | ResetDone | Ping | Bye | Event | SetProps,
+    Field(discriminator="type"),
 ]
 CLIENT_MESSAGE: TypeAdapter[ClientMessage] = TypeAdapter(ClientMessage)
-KNOWN_TYPES = frozenset({"hello", "pose", "target", "reset_done", "ping", "bye"})
+KNOWN_TYPES = frozenset(
+    {"hello", "pose", "target", "reset_done", "ping", "bye", "event", "set_props"}
+)
+
+
+_SIZE_CODES = {ErrorCode.EVENT_TOO_LARGE.value, ErrorCode.PROPS_TOO_LARGE.value}
 
 
 def parse_client_message(raw: str | bytes) -> ClientMessage:
@@ -92,7 +167,9 @@ def parse_client_message(raw: str | bytes) -> ClientMessage:
     try:
         return CLIENT_MESSAGE.validate_python(data)
     except ValidationError as exc:
-        raise ProtocolError(ErrorCode.INVALID_MESSAGE, _describe(exc)) from None
+        codes = {e["type"] for e in exc.errors()} & _SIZE_CODES
+        code = ErrorCode(codes.pop()) if codes else ErrorCode.INVALID_MESSAGE
+        raise ProtocolError(code, _describe(exc)) from None
 
 
 def _describe(exc: ValidationError) -> str:

@@ -17,11 +17,20 @@ from rdw_core.params import ControllerParams
 from rdw_core.skeleton import SkeletonTable
 from rdw_sim.seeding import np_random
 from server.errors import CloseCode, ErrorCode, ProtocolError, RoomError
-from server.room import membership, motion, resets, views
+from server.room import membership, motion, resets, views, world
 from server.room.effects import Close, Effect, Log, Send
 from server.room.messages import Error, Pong
 from server.room.methods import make_room_method
-from server.room.protocol import Bye, ClientMessage, Ping, Pose, ResetDone, Target
+from server.room.protocol import (
+    Bye,
+    ClientMessage,
+    Event,
+    Ping,
+    Pose,
+    ResetDone,
+    SetProps,
+    Target,
+)
 from server.room.state import OpenReset, Player, RoomConfig, RoomState
 
 TARGET_MODES = ("client", "random")
@@ -139,6 +148,10 @@ class Room:
                     return motion.on_target(self.state, player, (x, y), now)
                 case Bye():
                     return self.leave(player_id, "bye", now)
+                case Event():
+                    return world.on_event(self.state, player, message, now)
+                case SetProps():
+                    return world.on_set_props(self.state, player, message)
                 case _:
                     raise ProtocolError(ErrorCode.INVALID_MESSAGE, "hello was already accepted")
         except ProtocolError as exc:
@@ -173,6 +186,10 @@ class Room:
         elif now - state.empty_since > state.config.empty_ttl:
             effects += self.close(now, "empty")
         return effects
+
+    def sync(self, now: float) -> list[Effect]:
+        """The shared world: a ``world`` snapshot to each player when one is due."""
+        return world.sync(self.state, now)
 
     def close(self, now: float, reason: str = "room_closed") -> list[Effect]:
         del now

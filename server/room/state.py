@@ -17,6 +17,7 @@ from rdw_core.params import ControllerParams
 from rdw_core.skeleton import SkeletonTable
 from server.room.messages import Reset
 from server.room.methods import RoomMethod
+from server.room.protocol import Hand, Head
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -37,6 +38,8 @@ class RoomConfig:
     max_turn_rate: float = 4 * math.pi
     reset_heading_tolerance: float = math.radians(20.0)
     empty_ttl: float = 60.0
+    sync_hz: float = 30.0  # world snapshots a second
+    event_rate: float = 20.0  # game events a second per player, with twice that as burst
 
 
 class Lifecycle(enum.StrEnum):
@@ -109,6 +112,10 @@ class Player:
     reset_done: bool = False
     missed_reset: int | None = None
     used_nonces: set[str] = field(default_factory=set)
+    head: Head | None = None  # the virtual head and hands, relayed to the others
+    hands: list[Hand] | None = None
+    event_tokens: float = 0.0
+    event_refilled: float = -math.inf
 
     @property
     def connected(self) -> bool:
@@ -165,6 +172,12 @@ class RoomState:
     common_resets: int = 0
     next_reset: int = 1
     empty_since: float | None = None
+    # The shared world: properties with a version (compare-and-set), and when the next
+    # world snapshot is due and what the last one showed (only changes are sent).
+    props: dict[str, Any] = field(default_factory=dict)
+    props_version: int = 0
+    next_sync: float = -math.inf
+    last_synced: tuple[tuple[str, int, bool], ...] = ()
     # The latest common resets, for spectators: id, cause, start, end, who was missing.
     timeline: list[dict[str, Any]] = field(default_factory=list)
 

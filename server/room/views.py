@@ -7,6 +7,7 @@ from typing import Any
 
 from rdw_core.controller import Decision
 from rdw_core.params import ControllerParams
+from server.room import world
 from server.room.messages import Gains, PlayerInfo, PlayerJoined, Target, Welcome
 from server.room.protocol import PROTOCOL_VERSION
 from server.room.state import Player, RoomState
@@ -57,6 +58,8 @@ def welcome(room: RoomState, p: Player, now: float) -> Welcome:
         ],
         reset_open=room.reset.reset_id if room.reset else None,
         segment=p.segment.number,
+        world=world.others(room, p.player_id),
+        props=world.props_state(room),
     )
 
 
@@ -71,6 +74,7 @@ def snapshot(room: RoomState) -> dict[str, Any]:
         "common_resets": room.common_resets,
         "reset_open": room.reset.reset_id if room.reset else None,
         "timeline": [dict(e) for e in room.timeline],
+        "props": {"version": room.props_version, "values": dict(room.props)},
         "players": [_player(room, p) for p in room.players.values()],
     }
 

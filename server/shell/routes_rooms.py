@@ -56,6 +56,7 @@ class RoomIn(BaseModel):
     method: Literal[METHODS] = "bottleneck"  # type: ignore[valid-type]
     max_players: Annotated[int, Field(ge=1, le=16)] = 4
     target_mode: Literal["client", "random"] = "client"
+    sync_hz: Annotated[float, Field(ge=1.0, le=60.0)] = 30.0  # world snapshots a second
     params: ParamsIn = Field(default_factory=ParamsIn)
 
 
@@ -79,9 +80,11 @@ async def create_room(body: RoomIn, svc: ServiceDep, caller: WriterDep) -> dict[
         "method": body.method,
         "max_players": body.max_players,
         "target_mode": body.target_mode,
+        "sync_hz": body.sync_hz,
         "params": params_dict(params),
     }
     live = await svc.create_room(
+        sync_hz=body.sync_hz,
         owner=caller.key,
         method=body.method,
         max_players=body.max_players,

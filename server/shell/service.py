@@ -83,6 +83,7 @@ class Service:
         self._t0_wall = time.time()
         self._t0_mono = time.monotonic()
         self._ticker: asyncio.Task[None] | None = None
+        self._syncer: asyncio.Task[None] | None = None
         self._draining = False
         self.interrupted_at_start = self.store.mark_interrupted(self.now())
 
@@ -95,6 +96,7 @@ class Service:
     async def start(self) -> None:
         self.decisions.warm()
         self._ticker = asyncio.create_task(self._tick_loop(), name="fairwalk-tick")
+        self._syncer = asyncio.create_task(self._sync_loop(), name="fairwalk-world")
 
     async def drain(self) -> None:
         """Tell every player the server is going away (close 1001) and log it."""
@@ -116,10 +118,11 @@ class Service:
             await conn.wait_closed()
 
     async def stop(self) -> None:
-        if self._ticker:
-            self._ticker.cancel()
-            with contextlib.suppress(asyncio.CancelledError):
-                await self._ticker
+        for loop_task in (self._ticker, self._syncer):
+            if loop_task:
+                loop_task.cancel()
+                with contextlib.suppress(asyncio.CancelledError):
+                    await loop_task
         await self.drain()
         # Running builds and decisions are stopped, not waited for: a build can take minutes.
         for live in self.rooms.values():
@@ -145,6 +148,18 @@ class Service:
                 if live.room.closed:  # closed itself (empty past its time to live)
                     self.rooms.pop(live.room.room_id, None)
                     self.store.set_room_state(live.room.room_id, "closed", now)
+
+    async def _sync_loop(self) -> None:
+        """The shared world's clock: each room sends its snapshots when they are due."""
+        interval = self.settings.world_tick
+        while True:
+            await asyncio.sleep(interval)
+            now = self.now()
+            for live in list(self.rooms.values()):
+                try:
+                    self.dispatch(live, live.room.sync(now))
+                except Exception:
+                    log.exception("world sync failed in room %s", live.room.room_id)
 
     # -- spaces and tables ---------------------------------------------------------------
 
@@ -234,6 +249,7 @@ class Service:
         target_mode: str,
         params: ControllerParams,
         config: dict[str, Any],
+        sync_hz: float = 30.0,
     ) -> LiveRoom:
         room_id = "rm_" + secrets.token_hex(6)
         room_config = RoomConfig(
@@ -245,6 +261,7 @@ class Service:
             max_turn_rate=self.settings.max_turn_rate,
             reset_heading_tolerance=self.settings.reset_heading_tolerance,
             empty_ttl=self.settings.empty_room_ttl,
+            sync_hz=sync_hz,
         )
         now = self.now()
         seed = secrets.randbits(63)

@@ -1,0 +1,134 @@
+"""The shared world, as a room server relays it (Photon, Colyseus): the other players'
+virtual poses and avatars, game events, and shared room properties.
+
+Only virtual state leaves a player: the physical pose and the room layout describe
+someone's home and stay on the server.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import orjson
+
+from server.errors import ErrorCode, ProtocolError
+from server.room.effects import Effect, Log, Send
+from server.room.messages import (
+    Avatar,
+    Error,
+    GameEvent,
+    HandPose,
+    Pose2D,
+    Props,
+    PropsState,
+    World,
+    WorldPlayer,
+)
+from server.room.protocol import MAX_PROPS, Event, SetProps
+from server.room.state import Player, RoomState
+
+
+def entry(p: Player) -> WorldPlayer:
+    x, y, h = p.motion.virt
+    return WorldPlayer(
+        player_id=p.player_id,
+        name=p.name,
+        connected=p.connected,
+        phase=p.phase.value,
+        seq=p.motion.seq,
+        virtual=Pose2D(x=x, y=y, heading=h),
+        head=_avatar(p),
+        hands=[HandPose.model_validate(h.model_dump()) for h in p.hands] if p.hands else None,
+    )
+
+
+def _avatar(p: Player) -> Avatar | None:
+    if p.head is None:
+        return None
+    return Avatar(position=p.head.position, orientation=p.head.orientation)
+
+
+def others(room: RoomState, player_id: str) -> list[WorldPlayer]:
+    """The world as ``player_id`` sees it: every other seated player with a pose."""
+    return [
+        entry(p)
+        for p in room.players.values()
+        if p.player_id != player_id and p.seated and p.motion.has_pose
+    ]
+
+
+def props_state(room: RoomState) -> PropsState:
+    return PropsState(version=room.props_version, values=dict(room.props))
+
+
+def sync(room: RoomState, now: float) -> list[Effect]:
+    """A ``world`` snapshot to each connected player, at most ``sync_hz`` a second and only
+    when something changed since the last one."""
+    if now < room.next_sync:
+        return []
+    room.next_sync = max(room.next_sync + 1.0 / room.config.sync_hz, now)
+    visible = [p for p in room.players.values() if p.seated and p.motion.has_pose]
+    shown = tuple((p.player_id, p.motion.seq, p.connected) for p in visible)
+    if shown == room.last_synced:
+        return []
+    room.last_synced = shown
+    entries = [(p.player_id, entry(p)) for p in visible]
+    effects: list[Effect] = []
+    for pid, p in room.players.items():
+        if p.connected:
+            seen = [e for other, e in entries if other != pid]
+            effects.append(Send((pid,), World(server_time=now, players=seen)))
+    return effects
+
+
+def on_event(room: RoomState, player: Player, event: Event, now: float) -> list[Effect]:
+    cfg = room.config
+    burst = 2 * cfg.event_rate
+    player.event_tokens = min(
+        burst, player.event_tokens + (now - player.event_refilled) * cfg.event_rate
+    )
+    player.event_refilled = now
+    if player.event_tokens < 1:
+        raise ProtocolError(
+            ErrorCode.EVENT_RATE_LIMITED,
+            f"over {cfg.event_rate:g} events a second; event {event.name!r} was not sent",
+        )
+    player.event_tokens -= 1
+    if event.to is not None:
+        if event.to == player.player_id or event.to not in room.players:
+            raise ProtocolError(ErrorCode.UNKNOWN_PLAYER, f"no other player {event.to!r} here")
+        to: tuple[str, ...] = (event.to,)
+    else:
+        to = room.others(player.player_id)
+    relayed = GameEvent(name=event.name, data=event.data, sender=player.player_id, server_time=now)
+    logged = {"name": event.name, "data": event.data, "to": event.to}
+    return [Send(to, relayed), Log("event", player.player_id, logged)]
+
+
+def on_set_props(room: RoomState, player: Player, change: SetProps) -> list[Effect]:
+    """Compare-and-set: refused (with the current properties) when ``expect`` is stale."""
+    pid = player.player_id
+    if change.expect is not None and change.expect != room.props_version:
+        current = Props(version=room.props_version, values=dict(room.props), changed={}, by=None)
+        return [Send((pid,), _conflict(room, change.expect)), Send((pid,), current)]
+    values = {**room.props, **change.props}
+    values = {k: v for k, v in values.items() if v is not None}
+    size = len(orjson.dumps(values))
+    if size > MAX_PROPS:
+        raise ProtocolError(
+            ErrorCode.PROPS_TOO_LARGE,
+            f"the properties would be {size} bytes of JSON; at most {MAX_PROPS}",
+        )
+    room.props = values
+    room.props_version += 1
+    message = Props(version=room.props_version, values=values, changed=change.props, by=pid)
+    logged: dict[str, Any] = {"version": room.props_version, "changed": change.props}
+    return [Send(tuple(room.players), message), Log("props", pid, logged)]
+
+
+def _conflict(room: RoomState, expected: int) -> Error:
+    return Error(
+        code=ErrorCode.PROPS_CONFLICT,
+        message=f"the properties are at version {room.props_version}, not {expected}: "
+        "read the props that follow and try again",
+    )
