@@ -187,6 +187,11 @@ class Room:
             effects += self.close(now, "empty")
         return effects
 
+    @property
+    def next_sync(self) -> float:
+        """When the next world snapshot is due (server time)."""
+        return self.state.next_sync
+
     def sync(self, now: float) -> list[Effect]:
         """The shared world: a ``world`` snapshot to each player when one is due."""
         return world.sync(self.state, now)

@@ -11,6 +11,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
+import math
 import secrets
 import time
 from collections.abc import Callable
@@ -151,9 +152,11 @@ class Service:
 
     async def _sync_loop(self) -> None:
         """The shared world's clock: each room sends its snapshots when they are due."""
-        interval = self.settings.world_tick
+        longest = self.settings.world_tick
         while True:
-            await asyncio.sleep(interval)
+            # Wake when the first room's snapshot is due, so none waits for a loop tick.
+            due = min((live.room.next_sync for live in self.rooms.values()), default=math.inf)
+            await asyncio.sleep(min(longest, max(0.001, due - self.now())))
             now = self.now()
             for live in list(self.rooms.values()):
                 try:

@@ -44,7 +44,7 @@ class Settings:
     ping_interval: float = 5.0
     ping_timeout: float = 10.0
     tick_interval: float = 0.1
-    world_tick: float = 1 / 60  # how often rooms are asked for their world snapshots
+    world_tick: float = 0.1  # the longest the world loop sleeps (it wakes when one is due)
     # Worker processes: decisions under a deadline, table builds under a cost budget.
     decision_workers: int = 2
     decision_deadline: float = 0.15
