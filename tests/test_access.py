@@ -123,3 +123,34 @@ def test_open_mode_on_loopback_needs_no_keys(tmp_path: Path) -> None:
     with live_server(tmp_path) as server:
         status, _ = http("POST", f"{server.http}/v1/rooms", {})
         assert status == 201
+
+
+def test_keys_in_urls_only_open_websockets_and_metrics_need_a_key(tmp_path: Path) -> None:
+    with live_server(tmp_path, api_keys=(f"read:{READ_KEY}",)) as server:
+        base = server.http
+        assert http("GET", f"{base}/v1/rooms?key={READ_KEY}")[0] == 401
+        assert http("GET", f"{base}/v1/rooms", headers=AS_READER)[0] == 200
+        assert http("GET", f"{base}/metrics")[0] == 401
+        assert http("GET", f"{base}/metrics", headers=AS_READER)[0] == 200
+        assert http("GET", f"{base}/healthz")[0] == 200  # liveness probes carry no key
+
+
+def test_open_mode_answers_only_loopback_host_names(tmp_path: Path) -> None:
+    with live_server(tmp_path) as server:
+        assert http("GET", f"{server.http}/healthz")[0] == 200
+        rebound = {"Host": "attacker.example"}  # a page that rebinds its name to 127.0.0.1
+        assert http("GET", f"{server.http}/v1/rooms", headers=rebound)[0] == 400
+
+
+def test_the_spectator_cap_holds_when_they_come_at_once(tmp_path: Path) -> None:
+    with live_server(tmp_path, max_spectators=1) as server:
+
+        async def scenario() -> None:
+            room = await new_room(server.http)
+            url = f"ws://127.0.0.1:{server.port}/v1/rooms/{room}/spectate"
+            sockets = await asyncio.gather(*(connect(url) for _ in range(6)))
+            firsts = await asyncio.gather(*(asyncio.wait_for(ws.recv(), 2) for ws in sockets))
+            watching = [f for f in firsts if '"snapshot"' in str(f)]
+            assert len(watching) == 1
+
+        run(scenario, 20)

@@ -198,3 +198,35 @@ def test_a_decision_worker_that_dies_is_replaced(tmp_path: Path) -> None:
             await p.expect("resume")
 
         run(scenario, 30)
+
+
+def test_a_flood_of_segment_starts_runs_only_the_decisions_still_wanted(tmp_path: Path) -> None:
+    """Alternating targets and poses start a new walk segment each time; superseded
+    segments' decisions are skipped, so the room's lane stays free for its resets."""
+    with live_server(tmp_path) as server:
+
+        async def scenario() -> None:
+            _, p = await one_player(server.http, width=8.0)
+            starts = 0
+            await p.pose(1.0, 1.5, 0.0, 0.0, 0.0)
+            for i in range(100):
+                await p.send(type="target", x=50.0, y=float(i % 2))
+                await asyncio.sleep(0.01)
+                x = 1.0 + 0.01 * (i + 1)
+                await p.pose(x, 1.5, 0.0, x - 1.0, 0.0)
+                starts += 1
+            await asyncio.sleep(1.0)
+            ran = server.service.metrics.decision_seconds["segment"].n
+            assert 0 < ran < starts / 2, (ran, starts)
+
+        run(scenario, 30)
+
+
+def test_a_build_past_its_timeout_is_a_503_not_a_500(tmp_path: Path) -> None:
+    ring = np.linspace(0, 2 * np.pi, 64, endpoint=False)
+    big = {"boundary": np.c_[15 * np.cos(ring), 15 * np.sin(ring)].tolist()}
+    with live_server(tmp_path, build_timeout=0.5) as server:
+        status, body = http("POST", f"{server.http}/v1/spaces", big)
+        assert status == 503 and "0.5 s" in body["detail"]
+        status, _ = http("POST", f"{server.http}/v1/spaces", {"boundary": [[0, 0], [3, 0], [3, 3]]})
+        assert status == 201  # the builder goes on

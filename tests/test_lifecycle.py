@@ -284,3 +284,8 @@ async def room_of(service: Service) -> Any:
         config={},
     )
     return live.room
+
+
+def test_a_huge_offset_is_a_422_not_a_500(tmp_path: Path) -> None:
+    with live_server(tmp_path) as server:
+        assert http("GET", f"{server.http}/v1/rooms?offset={10**30}")[0] == 422

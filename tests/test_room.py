@@ -34,6 +34,7 @@ class Harness:
         self.logs: list[Log] = []
         self.closed: list[Close] = []
         self.seq: dict[str, int] = {}
+        self.decide = True  # run the room's decisions (off: the test hands them in)
 
     def run(self, effects: list[Effect]) -> None:
         for eff in effects:
@@ -45,7 +46,7 @@ class Harness:
                 self.logs.append(eff)
             elif isinstance(eff, Close):
                 self.closed.append(eff)
-            elif isinstance(eff, DecideReset):
+            elif isinstance(eff, DecideReset) and self.decide:
                 self.run(self.room.apply_reset_decisions(eff.reset_id, eff.run(), self.now))
             elif isinstance(eff, DecideSegment):
                 d = eff.run()

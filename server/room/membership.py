@@ -78,6 +78,14 @@ def _attach(room: RoomState, player: Player, now: float, *, rejoin: bool) -> lis
             player.reset_done = True  # seated after the reset began: nothing to turn for
     player.lifecycle = Lifecycle.CONNECTED
     player.dropped_at = None
+    if rejoin:
+        # The headset may have moved while away, and a new connection counts its poses
+        # afresh: the first pose starts a new track.
+        player.motion.has_pose = False
+        player.motion.seq = -1
+    if player.excused and room.reset and pid in room.reset.messages:
+        # Back while the reset is still open: they turn like everyone else after all.
+        player.reset_done = player.excused = False
     effects: list[Effect] = [
         Send((pid,), views.welcome(room, player, now)),
         Send(room.others(pid), views.player_joined(player)),
@@ -106,7 +114,7 @@ def disconnect(room: RoomState, player_id: str, now: float) -> list[Effect]:
     if player.phase is Phase.RESETTING and not player.reset_done:
         # Nobody waits for a player who is gone: the others resume as soon as they are
         # done, and this player hears what they missed when they come back.
-        player.reset_done = True
+        player.reset_done = player.excused = True
         effects += resets.maybe_resume(room, now)
     return effects
 

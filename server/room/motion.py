@@ -8,7 +8,6 @@ common reset. A pose also checks the reset rule, a little ahead of the player.
 from __future__ import annotations
 
 import math
-from typing import Literal
 
 import shapely
 
@@ -18,13 +17,11 @@ from rdw_sim.walker import random_turn_target
 from server.errors import ErrorCode, ProtocolError
 from server.room import resets, views
 from server.room.effects import DecideSegment, Effect, Log, Send
+from server.room.plausibility import Verdict, judge
 from server.room.protocol import Pose
 from server.room.state import Phase, Player, RoomState
 
-PLAUSIBLE_BURST = 0.5  # seconds of motion a pose may catch up at once
-POSE_NOISE_M = 0.05  # tracking noise allowed on top
-POSE_NOISE_RAD = math.radians(5.0)
-REANCHOR_AFTER = 1.0  # s of refused poses at one place before it is taken as a re-centre
+LUNGE_M = 1.0  # a refused pose this close that is due a reset is believed (see on_pose)
 
 
 def on_pose(room: RoomState, player: Player, pose: Pose, now: float) -> list[Effect]:
@@ -45,17 +42,26 @@ def on_pose(room: RoomState, player: Player, pose: Pose, now: float) -> list[Eff
                 f"physical position ({px:.2f}, {py:.2f}) is {gap:.2f} m outside the space",
             )
     virt = (pose.virtual.x, pose.virtual.y, pose.virtual.heading)
-    verdict = _plausible(room, player, (px, py, ph), virt, now)
+    verdict, refusal = judge(m, room.config, room.params.gain_t_max, (px, py, ph), virt, now)
     m.seq = pose.seq
-    if verdict == "refused":
-        return []  # told once at the start of the run of refused poses
-    jump = verdict == "jump"
+    if verdict is Verdict.REFUSED:
+        lunge = math.hypot(px - m.phys[0], py - m.phys[1]) <= LUNGE_M
+        if not (lunge and room.reset is None and clearance.reset_due_one(px, py, ph, inside)):
+            if refusal is not None:
+                raise refusal
+            return []
+        # Refused, but a quick lunge that puts the player at a wall: safety first, reset
+        # from there (a far teleport to a wall is not believed, or anyone could force resets).
+        verdict = Verdict.JUMP
+    jump = verdict is Verdict.JUMP
     dt = now - m.last_time if m.has_pose else 0.0
     if jump:
-        # Refused for a second and still there: tracking re-centred. Take the new pose as
-        # the origin of further motion, but count none of the jump.
+        # Taken as the new origin of motion, counting none of the jump (and the virtual
+        # pose stays frozen during a reset).
         m.phys_velocity = (0.0, 0.0)
-        m.phys, m.virt, dt = (px, py, ph), virt, 0.0
+        m.phys, dt = (px, py, ph), 0.0
+        if player.phase is not Phase.RESETTING:
+            m.virt = virt
     _track_physical(player, (px, py, ph), dt)
     if player.phase is not Phase.RESETTING:  # else the virtual pose stays frozen
         _track_virtual(player, virt, dt)
@@ -77,51 +83,6 @@ def on_pose(room: RoomState, player: Player, pose: Pose, now: float) -> list[Eff
     elif player.phase is Phase.IDLE and _starts_segment(room, player):
         effects += _start_segment(room, player, now)
     return effects
-
-
-def _plausible(
-    room: RoomState,
-    player: Player,
-    phys: tuple[float, float, float],
-    virt: tuple[float, float, float],
-    now: float,
-) -> Literal["ok", "refused", "jump"]:
-    """Refuse motion no person makes (a teleport, a spin), with an error the first time.
-
-    Each player has an allowance of distance and of turn that refills at the walking and
-    turning limits, up to half a second's worth: poses bunched by the network pass, a
-    forged client clock gains nothing (only server time refills it).
-    """
-    m, cfg = player.motion, room.config
-    if not m.has_pose:
-        return "ok"
-    elapsed = max(0.0, now - m.refilled)
-    m.refilled = now
-    walk, turn = cfg.max_walk_speed, cfg.max_turn_rate
-    m.walk_allowance = min(walk * PLAUSIBLE_BURST, m.walk_allowance + walk * elapsed)
-    m.turn_allowance = min(turn * PLAUSIBLE_BURST, m.turn_allowance + turn * elapsed)
-    gain = room.params.gain_t_max
-    step = max(
-        math.hypot(phys[0] - m.phys[0], phys[1] - m.phys[1]),
-        math.hypot(virt[0] - m.reported_virt[0], virt[1] - m.reported_virt[1]) / gain,
-    )
-    spin = abs(math.remainder(phys[2] - m.phys[2], 2 * math.pi))
-    if step <= m.walk_allowance + POSE_NOISE_M and spin <= m.turn_allowance + POSE_NOISE_RAD:
-        m.walk_allowance = max(0.0, m.walk_allowance - step)
-        m.turn_allowance = max(0.0, m.turn_allowance - spin)
-        m.refused_since = None
-        return "ok"
-    if m.refused_since is not None:
-        if now - m.refused_since < REANCHOR_AFTER:
-            return "refused"
-        m.refused_since = None
-        return "jump"
-    m.refused_since = now
-    raise ProtocolError(
-        ErrorCode.IMPLAUSIBLE_POSE,
-        f"pose {step:.2f} m / {math.degrees(spin):.0f} deg from the last one is faster than "
-        f"{walk:g} m/s / {math.degrees(turn):.0f} deg/s: not applied",
-    )
 
 
 def _track_physical(player: Player, phys: tuple[float, float, float], dt: float) -> None:

@@ -13,6 +13,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from rdw_core.contact import contact_distance
 from rdw_core.controller import Decision, Role
 from rdw_core.skeleton import SkeletonTable
 from server.errors import ErrorCode, ProtocolError
@@ -45,7 +46,7 @@ def start(room: RoomState, cause: Player, now: float) -> list[Effect]:
             end_segment(room, p, now)
             p.phase = Phase.RESETTING
         # A player who is away cannot turn: they count as done, so nobody waits for them.
-        p.reset_done = p.lifecycle is Lifecycle.DROPPED
+        p.reset_done = p.excused = p.lifecycle is Lifecycle.DROPPED
     users = tuple(p.user_state() for p in room.players.values())
     return [
         Log(
@@ -105,7 +106,7 @@ def fall_back(room: RoomState, reset_id: int, now: float) -> list[Effect]:
     if reset is None or reset.reset_id != reset_id or reset.decided:
         return []
     decisions = [
-        _neutral(p.player_id, safe_heading(p.table, *p.motion.phys[:2]))
+        _neutral(p.player_id, safe_heading(p.table, room.params.buffer, *p.motion.phys[:2]))
         for p in room.players.values()
         if p.phase is Phase.RESETTING and not p.reset_done
     ]
@@ -115,11 +116,18 @@ def fall_back(room: RoomState, reset_id: int, now: float) -> list[Effect]:
 
 
 def _late(room: RoomState, reset_id: int, decisions: Sequence[Decision]) -> list[Effect]:
+    """Late gains count only where the controller's heading is the one the player was
+    sent (within the tolerance): they were planned for that heading."""
     effects: list[Effect] = []
+    sent = room.reset.messages if room.reset else {}
     for d in decisions:
         player = room.players.get(d.user_id)
-        if player is None or player.phase is not Phase.RESETTING:
+        if player is None or player.phase is not Phase.RESETTING or d.user_id not in sent:
             continue
+        if d.reset_heading is not None:
+            off = abs(math.remainder(d.reset_heading - sent[d.user_id].heading, 2 * math.pi))
+            if off > room.config.reset_heading_tolerance:
+                continue
         player.segment.pending = replace(d, reset_heading=None)
         player.segment.destination = d.destination
         data = {**views.decision_data(reset_id, d), "late": True}
@@ -127,12 +135,17 @@ def _late(room: RoomState, reset_id: int, decisions: Sequence[Decision]) -> list
     return effects
 
 
-def safe_heading(table: SkeletonTable, x: float, y: float) -> float:
-    if not len(table):
-        cx, cy = table.space.walkable.representative_point().coords[0]
-        return math.atan2(cy - y, cx - x)
-    nearest = int(np.argmin(((table.positions - (x, y)) ** 2).sum(axis=1)))
-    return float(table.headings[int(np.argmax(table.t_max[nearest]))])
+def safe_heading(table: SkeletonTable, buffer: float, x: float, y: float) -> float:
+    """The table's heading with the longest straight walk from ``(x, y)``: one contact
+    query per heading (the fallback walks straight, with neutral gains)."""
+    headings = table.headings
+    lengths = contact_distance(
+        table.space.clearance(buffer), x, y, headings, np.zeros_like(headings)
+    )
+    if lengths.max() > 0:
+        return float(headings[int(np.argmax(lengths))])
+    cx, cy = table.space.walkable.representative_point().coords[0]
+    return math.atan2(cy - y, cx - x)  # nowhere clear (outside the room): face its middle
 
 
 def _neutral(player_id: str, heading: float) -> Decision:
@@ -191,7 +204,7 @@ def maybe_resume(room: RoomState, now: float, *, timed_out: bool = False) -> lis
     room.reset = None
     room.common_resets += 1
     # Who did not turn: still turning at a time-out, or away (they count as done).
-    missing = [p.player_id for p in resetting if not (p.reset_done and p.connected)]
+    missing = [p.player_id for p in resetting if not p.reset_done or p.excused]
     for entry in room.timeline:
         if entry["reset_id"] == reset.reset_id:
             entry["resumed"] = now
@@ -212,6 +225,7 @@ def _walk_on(p: Player, reset_id: int, now: float) -> list[Effect]:
     """A player leaves the reset into a new segment with the gains decided for it."""
     # A player away during the resume is told on their return that they missed it.
     p.missed_reset = None if p.connected else reset_id
+    p.excused = False
     s = p.segment
     d, s.pending = s.pending, None
     p.phase = Phase.WALKING

@@ -31,7 +31,7 @@ from server.room.protocol import (
     SetProps,
     Target,
 )
-from server.room.state import OpenReset, Player, RoomConfig, RoomState
+from server.room.state import OpenReset, Phase, Player, RoomConfig, RoomState
 
 TARGET_MODES = ("client", "random")
 MAX_PLAYERS = 64
@@ -115,6 +115,18 @@ class Room:
     ) -> list[Effect]:
         return membership.reserve_seat(self.state, player_id, name, space_id, table, now, speed)
 
+    def begin_reservation(self) -> None:
+        """A seat is being prepared (its table may take a while): the room is not empty."""
+        self.state.reserving += 1
+
+    def end_reservation(self) -> None:
+        self.state.reserving -= 1
+
+    def wants_segment(self, player_id: str, segment: int) -> bool:
+        """Whether a segment decision would still be used (not superseded meanwhile)."""
+        p = self.state.players.get(player_id)
+        return p is not None and p.segment.number == segment and p.phase is Phase.WALKING
+
     def connect(self, player_id: str, nonce: str, now: float) -> list[Effect]:
         return membership.connect(self.state, player_id, nonce, now)
 
@@ -179,7 +191,7 @@ class Room:
         close the room once it has been empty for ``empty_ttl``."""
         effects = membership.expire(self.state, now) + resets.time_out(self.state, now)
         state = self.state
-        if state.players or state.closed:
+        if state.players or state.closed or state.reserving:
             state.empty_since = None
         elif state.empty_since is None:
             state.empty_since = now

@@ -73,10 +73,13 @@ class Motion:
     interval: float = 1 / 90
     last_log: float = -math.inf
     speed: float = 1.0  # virtual walking speed, from the last segment
-    walk_allowance: float = 0.0  # metres a pose may still move (see motion._plausible)
-    turn_allowance: float = 0.0  # radians a pose may still turn
-    refilled: float = 0.0  # when the allowances last grew
+    # Plausibility (server.room.plausibility): what a pose may still move and turn, and
+    # the run of refused poses, if one is going on.
+    walk_allowance: float = 0.0
+    turn_allowance: float = 0.0
+    refilled: float = 0.0
     refused_since: float | None = None
+    refused_last: tuple[tuple[float, float, float], float] | None = None
 
 
 @dataclass
@@ -110,6 +113,7 @@ class Player:
     virtual_distance: float = 0.0
     resets_triggered: int = 0
     reset_done: bool = False
+    excused: bool = False  # counted done because they were away when the reset needed them
     missed_reset: int | None = None
     used_nonces: set[str] = field(default_factory=set)
     head: Head | None = None  # the virtual head and hands, relayed to the others
@@ -172,6 +176,7 @@ class RoomState:
     common_resets: int = 0
     next_reset: int = 1
     empty_since: float | None = None
+    reserving: int = 0  # seats being prepared by the shell right now
     # The shared world: properties with a version (compare-and-set), and when the next
     # world snapshot is due and what the last one showed (only changes are sent).
     props: dict[str, Any] = field(default_factory=dict)

@@ -10,11 +10,14 @@ from fastapi.encoders import jsonable_encoder
 from fastapi.exceptions import RequestValidationError
 from fastapi.middleware.cors import CORSMiddleware
 from fastapi.responses import JSONResponse
+from starlette.middleware.trustedhost import TrustedHostMiddleware
 
 from server.shell import routes_pages, routes_rooms, routes_spaces
 from server.shell.deps import parse_keys
 from server.shell.service import Service
 from server.shell.settings import Settings
+
+LOOPBACK_HOSTS = ["127.0.0.1", "localhost"]
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
@@ -48,6 +51,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             allow_headers=["*"],
         )
     app.add_exception_handler(RequestValidationError, _invalid_request)
+    if not api_keys and not settings.insecure:
+        # Open, on loopback: only loopback names, so a web page that rebinds its own
+        # domain to 127.0.0.1 cannot drive the service from the player's browser.
+        app.add_middleware(TrustedHostMiddleware, allowed_hosts=LOOPBACK_HOSTS)
     app.include_router(routes_pages.router)
     app.include_router(routes_spaces.router)
     app.include_router(routes_rooms.router)

@@ -12,8 +12,8 @@ beyond loopback.
 from __future__ import annotations
 
 import enum
+import hashlib
 import math
-import secrets
 from dataclasses import dataclass
 from typing import Annotated, Any
 from urllib.parse import urlsplit
@@ -31,7 +31,7 @@ class Role(enum.StrEnum):
 
 @dataclass(frozen=True)
 class Caller:
-    key: str | None  # None: the service is open
+    key: str | None  # the key's id; None: the service is open
     role: Role
 
 
@@ -39,8 +39,10 @@ class KeyConfigError(ValueError):
     """An ``api_keys`` entry that is not ``role:key``."""
 
 
-def parse_keys(entries: tuple[str, ...]) -> dict[str, Role]:
-    keys: dict[str, Role] = {}
+def parse_keys(entries: tuple[str, ...]) -> dict[str, tuple[str, Role]]:
+    """Keys by the hex SHA-256 of the key: ``{digest: (key id, role)}``; the key id (the
+    digest's first 12 characters) is what quotas and logs name, never the key."""
+    keys: dict[str, tuple[str, Role]] = {}
     for entry in entries:
         role, sep, key = entry.partition(":")
         if not sep or role not in Role.__members__.values() or len(key) < 16:
@@ -48,7 +50,8 @@ def parse_keys(entries: tuple[str, ...]) -> dict[str, Role]:
                 f"api key entries are 'server:<key>' or 'read:<key>' with keys of 16 "
                 f"characters or more; got {entry[:12]!r}..."
             )
-        keys[key] = Role(role)
+        digest = hashlib.sha256(key.encode()).hexdigest()
+        keys[digest] = (digest[:12], Role(role))
     return keys
 
 
@@ -60,22 +63,25 @@ def service(conn: HTTPConnection) -> Service:
 def identify(conn: HTTPConnection) -> Caller:
     """The caller's key and role: ``Authorization: Bearer``, ``X-API-Key``, or (for
     browser WebSockets, which cannot set headers) a ``key`` query parameter."""
-    keys: dict[str, Role] = conn.app.state.api_keys
+    keys: dict[str, tuple[str, Role]] = conn.app.state.api_keys
     if not keys:
         return Caller(None, Role.SERVER)
     auth = conn.headers.get("authorization", "")
     presented = (
         auth.removeprefix("Bearer ").strip()
         if auth.startswith("Bearer ")
-        else conn.headers.get("x-api-key") or conn.query_params.get("key")
+        else conn.headers.get("x-api-key")
     )
+    if not presented and conn.scope["type"] == "websocket":
+        # Only where no header can be set: in a URL a key ends up in logs and Referers.
+        presented = conn.query_params.get("key")
     if not presented:
         raise HTTPException(401, "this needs an API key (Authorization: Bearer <key>)")
-    wanted = presented.encode()
-    for key, role in keys.items():
-        if secrets.compare_digest(key.encode(), wanted):
-            return Caller(key, role)
-    raise HTTPException(401, "unknown API key")
+    # Keys are looked up by their digest: the comparison time says nothing about a key.
+    found = keys.get(hashlib.sha256(presented.encode()).hexdigest())
+    if found is None:
+        raise HTTPException(401, "unknown API key")
+    return Caller(found[0], found[1])
 
 
 def reader(caller: Annotated[Caller, Depends(identify)]) -> Caller:

@@ -9,7 +9,7 @@ from fastapi import APIRouter, Depends, FastAPI
 from fastapi.responses import FileResponse, PlainTextResponse
 from fastapi.staticfiles import StaticFiles
 
-from server.shell.deps import service
+from server.shell.deps import ReaderDep, service
 from server.shell.service import Service
 
 STATIC = Path(__file__).parent.parent / "static"
@@ -27,7 +27,7 @@ async def healthz(svc: ServiceDep) -> dict[str, Any]:
 
 
 @router.get("/metrics", response_class=PlainTextResponse)
-async def metrics(svc: ServiceDep) -> str:
+async def metrics(svc: ServiceDep, _: ReaderDep) -> str:
     players = sum(len(r.room.players) for r in svc.rooms.values())
     connected = sum(len(r.conns) for r in svc.rooms.values())
     return svc.metrics.render(len(svc.rooms), players, connected)

@@ -101,7 +101,7 @@ async def list_rooms(
     _: ReaderDep,
     state: Literal["live", "closed", "interrupted"] | None = None,
     limit: Annotated[int, Query(ge=1, le=500)] = 100,
-    offset: Annotated[int, Query(ge=0)] = 0,
+    offset: Annotated[int, Query(ge=0, le=10**9)] = 0,
 ) -> list[dict[str, Any]]:
     """Rooms oldest first, ``limit`` from ``offset``, optionally in one ``state``."""
     stored = await asyncio.to_thread(svc.store.rooms, state, limit, offset)
@@ -143,6 +143,7 @@ async def reserve_seat(
     live = svc.rooms.get(room_id)
     if live is None:
         raise HTTPException(404, f"no live room {room_id}")
+    live.room.begin_reservation()
     try:
         table = await svc.table_for(body.space_id, live.room.params)
     except BuildRefusedError as exc:
@@ -151,6 +152,8 @@ async def reserve_seat(
         raise HTTPException(404, f"no space {body.space_id}") from None
     except RdwError as exc:
         raise HTTPException(422, f"space {body.space_id} does not fit this room: {exc}") from None
+    finally:
+        live.room.end_reservation()
     player_id = "pl_" + secrets.token_hex(6)
     now = svc.now()
     try:

@@ -18,6 +18,8 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
+from pebble import ProcessExpired
+
 from rdw_core.errors import TableMismatchError
 from rdw_core.params import ControllerParams
 from rdw_core.skeleton import SkeletonTable, build_cost, table_key
@@ -38,6 +40,9 @@ from server.shell.workers import UserSpec
 
 log = logging.getLogger("fairwalk")
 
+# A room's segment decisions waiting in its lane at most; resets always queue.
+MAX_SEGMENTS_WAITING = 8
+
 
 class BuildRefusedError(RoomError):
     """A table build over the cost budget, or with the build queue full."""
@@ -57,6 +62,7 @@ class LiveRoom:
     tasks: set[asyncio.Task[None]] = field(default_factory=set)
     # The room's decisions run one at a time, in order; other rooms' never wait on them.
     lane: asyncio.Lock = field(default_factory=asyncio.Lock)
+    segments_waiting: int = 0
 
 
 class Service:
@@ -231,6 +237,14 @@ class Service:
             raise BuildRefusedError(f"the table builder is busy: {exc}", busy=True) from None
         except PoolClosedError:
             raise BuildRefusedError("the service is shutting down", busy=True) from None
+        except TimeoutError:
+            raise BuildRefusedError(
+                f"the table build took over {self.settings.build_timeout:g} s and was stopped",
+                busy=True,
+            ) from None
+        except (ProcessExpired, RuntimeError) as exc:  # a worker died, or the pool broke
+            log.error("table build failed: %r", exc)
+            raise BuildRefusedError("the table builder failed; try again", busy=True) from None
         self.metrics.build_seconds.observe(seconds)
         return await asyncio.to_thread(SkeletonTable.from_bytes, blob, space, params)
 
@@ -297,6 +311,8 @@ class Service:
 
     def close_room(self, room_id: str) -> None:
         live = self.rooms.pop(room_id)
+        for task in list(live.tasks):  # its queued decisions would go to nobody
+            task.cancel()
         now = self.now()
         self.dispatch(live, live.room.close(now))
         self.store.set_room_state(room_id, "closed", now)
@@ -349,9 +365,19 @@ class Service:
         self.dispatch(live, live.room.disconnect(conn.player_id, self.now()))
         self._log(live, Log("slow_consumer", conn.player_id, {}), self.now())
 
-    async def _in_lane(self, live: LiveRoom, kind: str, fn: Callable[..., Any], *args: Any) -> Any:
-        """Run a controller call in a worker, after the room's earlier calls; timed."""
+    async def _in_lane(
+        self,
+        live: LiveRoom,
+        kind: str,
+        fn: Callable[..., Any],
+        *args: Any,
+        wanted: Callable[[], bool] = lambda: True,
+    ) -> Any:
+        """Run a controller call in a worker, after the room's earlier calls; timed. A call
+        no longer ``wanted`` once its turn comes is skipped (returns None)."""
         async with live.lane:
+            if not wanted():
+                return None
             t0 = time.perf_counter()
             result = await self.decisions.run(fn, *args)
             self.metrics.decision_seconds[kind].observe(time.perf_counter() - t0)
@@ -385,10 +411,22 @@ class Service:
 
     async def _decide_segment(self, live: LiveRoom, eff: DecideSegment) -> None:
         room = live.room
+        if live.segments_waiting >= MAX_SEGMENTS_WAITING:
+            return  # a flood of segment starts: this one keeps the gains it has
+        live.segments_waiting += 1
         call = self._in_lane(
-            live, "segment", workers.decide_segment, room.method, room.params, UserSpec.of(eff.user)
+            live,
+            "segment",
+            workers.decide_segment,
+            room.method,
+            room.params,
+            UserSpec.of(eff.user),
+            wanted=lambda: room.wants_segment(eff.player_id, eff.segment),
         )
-        decision = await self._settle(room.room_id, asyncio.ensure_future(call))
+        try:
+            decision = await self._settle(room.room_id, asyncio.ensure_future(call))
+        finally:
+            live.segments_waiting -= 1
         if decision is not None:
             self.dispatch(
                 live,

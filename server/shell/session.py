@@ -70,9 +70,14 @@ async def spectate(
             CloseCode.POLICY,
         )
         return
-    await websocket.accept()
     if live is not None:
-        live.spectators += 1
+        live.spectators += 1  # counted before the first await, so the cap holds
+    try:
+        await websocket.accept()
+    except BaseException:
+        if live is not None:
+            live.spectators -= 1
+        raise
     # Frames from a spectator mean nothing, but must be read: unread, they stall the
     # socket's keepalive and the spectator is dropped as dead.
     reader = asyncio.create_task(_discard_frames(websocket))
