@@ -4,7 +4,8 @@
 The server runs as its own process pinned to core 0; the bots run in this process pinned
 to core 1. Each step runs rooms of 4 bots for 8 s. A step whose bots could not send 95 %
 of the poses they owe is client-bound: this process, not the server, was the limit.
-Run: .venv/bin/python bench/bench_load.py
+Run: .venv/bin/python bench/bench_load.py [--per-room 4] [--sync-hz 30]
+(the shared world's relay: compare ``--per-room 6`` at ``--sync-hz 30`` and at 1).
 """
 
 from __future__ import annotations
@@ -35,7 +36,7 @@ def cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
-def main() -> None:
+def main(per_room: int, sync_hz: float) -> None:
     if hasattr(os, "sched_setaffinity") and (os.cpu_count() or 1) > 1:
         os.sched_setaffinity(0, {1})
     with socket.socket() as probe:
@@ -59,11 +60,13 @@ def main() -> None:
                 except OSError:
                     time.sleep(0.1)
             knee = 0
-            for players in STEPS:
+            for step in STEPS:
+                players = max(1, step // per_room) * per_room
                 plan = LoadPlan(
                     server=f"http://127.0.0.1:{port}",
-                    rooms=players // PER_ROOM,
-                    players=PER_ROOM,
+                    rooms=max(1, players // per_room),
+                    players=per_room,
+                    sync_hz=sync_hz,
                     rate=RATE,
                     duration=DURATION,
                 )
@@ -88,11 +91,20 @@ def main() -> None:
                 if not ok or sent < 0.95:
                     break
                 knee = players
-            print(f"knee: {knee} players at {RATE:g} Hz held with ping p99 < 20 ms and no drops")
+            print(
+                f"knee: {knee} players at {RATE:g} Hz ({per_room} a room, world at "
+                f"{sync_hz:g} Hz) held with ping p99 < 20 ms and no drops"
+            )
         finally:
             server.terminate()
             server.wait(15)
 
 
 if __name__ == "__main__":
-    main()
+    import argparse
+
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--per-room", type=int, default=PER_ROOM)
+    parser.add_argument("--sync-hz", type=float, default=30.0)
+    args = parser.parse_args()
+    main(args.per_room, args.sync_hz)

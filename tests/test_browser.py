@@ -174,3 +174,49 @@ def test_desktop_client_walks_into_a_wall_turns_and_resumes(
     assert snap["common_resets"] == 1
     assert page.evaluate("window.fairwalk.errors") == []
     assert errors == []
+
+
+def test_the_player_page_shows_the_other_players_in_the_shared_world(
+    browser: Browser, server: LiveServer
+) -> None:
+    """A headset in the same room (a websockets client here) appears in the page's
+    shared-world view at its virtual position, interpolated from the world snapshots."""
+    base = server.http
+    space = make_space(base, 5, 5)
+    room = http("POST", f"{base}/v1/rooms", {"max_players": 2})[1]["id"]
+    page, errors = open_page(browser, f"{base}/play?room={room}&space={space}&name=web")
+    page.click("#join")
+    page.wait_for_function("document.getElementById('status').textContent.startsWith('Joined')")
+    seat = http("POST", f"{base}/v1/rooms/{room}/seats", {"name": "headset", "space_id": space})[1]
+    stop = threading.Event()
+
+    async def headset() -> None:
+        import websockets
+
+        async with websockets.connect(seat["ws_url"], open_timeout=5) as ws:
+            hello = {"type": "hello", "protocol": 1, "seat_token": seat["seat_token"]}
+            await ws.send(json.dumps(hello))
+            seq = 0
+            while not stop.is_set():
+                seq += 1
+                phys = {"x": 2.5, "y": 2.5, "heading": 0.0}
+                virt = {"x": 3.0, "y": -2.0, "heading": 1.0}
+                pose = {"type": "pose", "seq": seq, "t": 0, "physical": phys, "virtual": virt}
+                await ws.send(json.dumps(pose))
+                await asyncio.sleep(1 / 30)
+
+    thread = threading.Thread(target=lambda: asyncio.run(headset()), daemon=True)
+    thread.start()
+    try:
+        page.wait_for_function(
+            "(window.fairwalk.others || []).some((o) => o.name === 'headset')", timeout=10_000
+        )
+        shown = page.evaluate("window.fairwalk.others")
+        [other] = [o for o in shown if o["name"] == "headset"]
+        assert abs(other["x"] - 3.0) < 1e-6 and abs(other["y"] + 2.0) < 1e-6
+        assert "headset" in page.inner_text("#others")
+        shot(page, "play-world")
+    finally:
+        stop.set()
+        thread.join(timeout=5)
+    assert errors == []

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 from typing import Any
 
@@ -12,6 +13,7 @@ from rdw_core.skeleton import SkeletonTable
 from rdw_core.space import PhysicalSpace
 from server.errors import RoomError
 from server.room.effects import Close, DecideReset, DecideSegment, Effect, Log, Send
+from server.room.messages import Encoded
 from server.room.protocol import Ping, Pose, ResetDone, Target, parse_client_message
 from server.room.room import Room
 from server.room.state import Phase, RoomConfig
@@ -39,9 +41,11 @@ class Harness:
     def run(self, effects: list[Effect]) -> None:
         for eff in effects:
             if isinstance(eff, Send):
+                m = eff.message
+                data = json.loads(m.text) if isinstance(m, Encoded) else m.model_dump(mode="json")
                 for pid in eff.to:
                     if self.room.players.get(pid) and self.room.players[pid].connected:
-                        self.inbox.setdefault(pid, []).append(eff.message.model_dump(mode="json"))
+                        self.inbox.setdefault(pid, []).append(data)
             elif isinstance(eff, Log):
                 self.logs.append(eff)
             elif isinstance(eff, Close):

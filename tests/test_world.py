@@ -175,3 +175,40 @@ def test_oversized_and_too_frequent_events_get_their_codes_and_nothing_breaks(
                 pass
 
         run(scenario, 20)
+
+
+def test_the_relays_fast_encoding_equals_the_world_model() -> None:
+    """world.sync encodes with orjson straight from the room's state; the typed model (whose
+    schema is published) is the slow reference it must match, frame for frame."""
+    from server.room import world
+    from server.room.effects import Send
+    from server.room.messages import Encoded, World
+    from server.room.protocol import Pose
+    from tests.test_room import LARGE, Harness
+
+    h = Harness(max_players=3)
+    for i, pid in enumerate(("a", "b", "c")):
+        h.join(pid, LARGE)
+        extra = {"head": HEAD, "hands": HANDS} if pid != "c" else {}
+        msg = Pose.model_validate(
+            {
+                "type": "pose",
+                "seq": 1,
+                "t": 0.0,
+                "physical": {"x": 1.0 + i, "y": 2.0, "heading": 0.1 * i},
+                "virtual": {"x": 10.0 * i, "y": -3.5, "heading": 1.0 - i},
+                **extra,
+            }
+        )
+        h.run(h.room.handle(pid, msg, h.now))
+    sends = [e for e in h.room.sync(h.now) if isinstance(e, Send)]
+    assert len(sends) == 3
+    state = h.room.state
+    for send in sends:
+        assert isinstance(send.message, Encoded) and send.message.model is World
+        (viewer,) = send.to
+        reference = World(
+            server_time=h.now,
+            players=[world.entry(p) for pid, p in state.players.items() if pid != viewer],
+        )
+        assert json.loads(send.message.text) == reference.model_dump(mode="json")

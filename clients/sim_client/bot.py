@@ -27,6 +27,8 @@ from rdw_core.space import PhysicalSpace
 from rdw_sim.seeding import np_random
 from rdw_sim.walker import Walker, random_start, random_turn_target
 
+WORLD_PREFIX = '{"type":"world"'
+WORLDS_READ_EVERY = 30
 RESET_TURN_RATE = math.pi / 2  # 90 deg/s
 RESET_FACING = math.radians(1.0)
 START_MARGIN = 0.1  # m beyond the reset buffer
@@ -88,6 +90,7 @@ class Bot:
         self.stats = BotStats()
         self.samples: list[Sample] = []
         self.player_id = ""
+        self._worlds_skipped = 0
         self.ws: ClientConnection | None = None
         self.space: PhysicalSpace | None = None
         self.walker = Walker((0.0, 0.0, 0.0), speed=speed)
@@ -206,6 +209,12 @@ class Bot:
     async def _read(self, ws: ClientConnection) -> None:
         async for raw in ws:
             self.stats.messages_received += 1
+            if isinstance(raw, str) and raw.startswith(WORLD_PREFIX):
+                # A bot has no avatars to draw: it reads one snapshot a second (who is
+                # there), not all thirty, so a load test measures the server, not its bots.
+                self._worlds_skipped = (self._worlds_skipped + 1) % WORLDS_READ_EVERY
+                if self._worlds_skipped:
+                    continue
             self.handle(json.loads(raw))
 
     def handle(self, msg: dict[str, Any]) -> None:

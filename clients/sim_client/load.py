@@ -39,6 +39,7 @@ class LoadPlan:
     method: str = "bottleneck"
     procs: int = 1
     seed: int = 0
+    sync_hz: float = 30.0  # the rooms' world snapshots a second
 
 
 def check_loopback(server: str) -> None:
@@ -57,9 +58,8 @@ def prepare(plan: LoadPlan) -> list[tuple[str, list[str]]]:
     space_ids = [call("POST", f"{plan.server}/v1/spaces", lay)["id"] for lay in layouts]
     rooms = []
     for _ in range(plan.rooms):
-        room = call(
-            "POST", f"{plan.server}/v1/rooms", {"method": plan.method, "max_players": plan.players}
-        )
+        body = {"method": plan.method, "max_players": plan.players, "sync_hz": plan.sync_hz}
+        room = call("POST", f"{plan.server}/v1/rooms", body)
         rooms.append((room["id"], [space_ids[i % len(space_ids)] for i in range(plan.players)]))
     return rooms
 

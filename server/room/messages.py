@@ -6,6 +6,7 @@ schema is generated from the same models, so code and schema cannot disagree.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict
@@ -168,6 +169,16 @@ class Error(_Out):
     message: str
 
 
+@dataclass(frozen=True)
+class Encoded:
+    """A message a fast path has encoded already (the world relay: sync_hz frames a second
+    per player). ``model`` is the class whose schema the text follows; a test checks the
+    fast path against encoding that model."""
+
+    model: type[_Out]
+    text: str
+
+
 ServerMessage = (
     Welcome
     | PlayerJoined
@@ -181,9 +192,12 @@ ServerMessage = (
     | GameEvent
     | Props
     | Error
+    | Encoded
 )
 
 
 def encode(message: ServerMessage) -> str:
     """The text of a WebSocket frame for ``message``."""
+    if isinstance(message, Encoded):
+        return message.text
     return message.model_dump_json()

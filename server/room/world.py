@@ -15,6 +15,7 @@ from server.errors import ErrorCode, ProtocolError
 from server.room.effects import Effect, Log, Send
 from server.room.messages import (
     Avatar,
+    Encoded,
     Error,
     GameEvent,
     HandPose,
@@ -29,6 +30,7 @@ from server.room.state import Player, RoomState
 
 
 def entry(p: Player) -> WorldPlayer:
+    """What the others see of ``p`` (the model; :func:`_entry_json` is its fast twin)."""
     x, y, h = p.motion.virt
     return WorldPlayer(
         player_id=p.player_id,
@@ -37,15 +39,41 @@ def entry(p: Player) -> WorldPlayer:
         phase=p.phase.value,
         seq=p.motion.seq,
         virtual=Pose2D(x=x, y=y, heading=h),
-        head=_avatar(p),
-        hands=[HandPose.model_validate(h.model_dump()) for h in p.hands] if p.hands else None,
+        head=None
+        if p.head is None
+        else Avatar(position=p.head.position, orientation=p.head.orientation),
+        hands=None
+        if not p.hands
+        else [
+            HandPose(side=h.side, position=h.position, orientation=h.orientation) for h in p.hands
+        ],
     )
 
 
-def _avatar(p: Player) -> Avatar | None:
-    if p.head is None:
-        return None
-    return Avatar(position=p.head.position, orientation=p.head.orientation)
+def _entry_json(p: Player) -> bytes:
+    """:func:`entry` encoded straight from the room's checked state with orjson: the relay
+    runs sync_hz times a second for every player (tests hold it equal to the model)."""
+    x, y, h = p.motion.virt
+    head = p.head
+    return orjson.dumps(
+        {
+            "player_id": p.player_id,
+            "name": p.name,
+            "connected": p.connected,
+            "phase": p.phase.value,
+            "seq": p.motion.seq,
+            "virtual": {"x": x, "y": y, "heading": h},
+            "head": None
+            if head is None
+            else {"position": head.position, "orientation": head.orientation},
+            "hands": None
+            if not p.hands
+            else [
+                {"position": h.position, "orientation": h.orientation, "side": h.side}
+                for h in p.hands
+            ],
+        }
+    )
 
 
 def others(room: RoomState, player_id: str) -> list[WorldPlayer]:
@@ -72,12 +100,14 @@ def sync(room: RoomState, now: float) -> list[Effect]:
     if shown == room.last_synced:
         return []
     room.last_synced = shown
-    entries = [(p.player_id, entry(p)) for p in visible]
+    entries = [(p.player_id, _entry_json(p)) for p in visible]
+    head = b'{"type":"world","server_time":' + orjson.dumps(now) + b',"players":['
     effects: list[Effect] = []
     for pid, p in room.players.items():
         if p.connected:
-            seen = [e for other, e in entries if other != pid]
-            effects.append(Send((pid,), World(server_time=now, players=seen)))
+            seen = b",".join(e for other, e in entries if other != pid)
+            text = (head + seen + b"]}").decode()
+            effects.append(Send((pid,), Encoded(World, text)))
     return effects
 
 

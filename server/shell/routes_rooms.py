@@ -179,7 +179,7 @@ async def reserve_seat(
 async def delete_room(room_id: str, svc: ServiceDep, _: WriterDep) -> Response:
     if room_id not in svc.rooms:
         raise HTTPException(404, f"no live room {room_id}")
-    svc.close_room(room_id)
+    await svc.close_room(room_id)
     return Response(status_code=204)
 
 

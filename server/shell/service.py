@@ -309,13 +309,14 @@ class Service:
                 f"this key already has {mine} live rooms (quota {self.settings.max_rooms_per_key})"
             )
 
-    def close_room(self, room_id: str) -> None:
+    async def close_room(self, room_id: str) -> None:
+        """Close a room; returns once the store says so (a list read next sees it)."""
         live = self.rooms.pop(room_id)
         for task in list(live.tasks):  # its queued decisions would go to nobody
             task.cancel()
         now = self.now()
         self.dispatch(live, live.room.close(now))
-        self.store.set_room_state(room_id, "closed", now)
+        await asyncio.wrap_future(self.store.set_room_state(room_id, "closed", now))
 
     # -- effects -------------------------------------------------------------------------
 

@@ -1,9 +1,9 @@
 """SQLite store (WAL): spaces with their skeleton tables, rooms, and each room's event log.
 
 All writes go through one writer thread that owns the write connection and commits queued
-work in groups, so the event loop never waits on the disk. A group closes when the queue is
-empty or ``commit_interval`` after it opened, whichever is first: under any load the log is
-committed at least that often, which bounds what a crash can lose. Reads open their own
+work in groups, so the event loop never waits on the disk. A group closes
+``commit_interval`` after its first item: under any load the log is committed at least
+that often (and no more often), which bounds what a crash can lose. Reads open their own
 connection in the calling thread (WAL lets them run beside the writer).
 """
 
@@ -84,10 +84,12 @@ class Store:
         stop = False
         while not stop:
             batch = [self._queue.get()]
+            # Group commit by time: gather for ``commit_interval`` after the first item, then
+            # commit, whatever the load (a few commits a second, each bounded in age).
             closes = time.monotonic() + self._commit_interval
-            while time.monotonic() < closes:
+            while (left := closes - time.monotonic()) > 0:
                 try:
-                    batch.append(self._queue.get_nowait())
+                    batch.append(self._queue.get(timeout=left))
                 except queue.Empty:
                     break
             futures: list[tuple[Future[Any], Any]] = []

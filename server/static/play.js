@@ -1,6 +1,6 @@
 // The browser client: desktop mode (keyboard, top-down view) and WebXR mode share the
 // protocol code in protocol.js. State for tests and tools is mirrored on window.fairwalk.
-import { boundsOf, drawAgent, drawRoom, drawTrail, makeView } from "/static/draw.js";
+import { COLOURS, boundsOf, drawAgent, drawRoom, drawTrail, makeView } from "/static/draw.js";
 import { Body, FairWalkClient, angleDiff, api } from "/static/protocol.js";
 
 const $ = (id) => document.getElementById(id);
@@ -94,7 +94,21 @@ function desktopLoop() {
   drawRoom(ctx, view, space, { buffer: client.welcome.params.buffer });
   drawTrail(ctx, view, trail);
   drawAgent(ctx, view, body.px, body.py, body.ph);
+  drawWorld();
   if (state.phase !== "closed") requestAnimationFrame(desktopLoop);
+}
+
+// The shared world, centred on you: the others' virtual poses, interpolated (never their rooms).
+function drawWorld() {
+  const others = client.others();
+  state.others = others.map((o) => ({ player_id: o.player_id, name: o.name, x: o.virtual.x, y: o.virtual.y }));
+  const canvas = $("world-view"), ctx = canvas.getContext("2d");
+  ctx.clearRect(0, 0, canvas.width, canvas.height);
+  const side = 12;
+  const view = makeView(canvas, [body.vx - side / 2, body.vy - side / 2, body.vx + side / 2, body.vy + side / 2], 0.5);
+  drawAgent(ctx, view, body.vx, body.vy, body.vh, COLOURS[0], "you");
+  others.forEach((o, i) => drawAgent(ctx, view, o.virtual.x, o.virtual.y, o.virtual.heading, COLOURS[(i + 1) % COLOURS.length], o.name));
+  $("others").textContent = others.length ? `others: ${others.map((o) => `${o.name} (${o.phase})`).join(", ")}` : "others: nobody yet";
 }
 
 // -- WebXR (immersive-vr with a bounded floor). Not exercised by the tests: it needs a headset.

@@ -26,6 +26,8 @@ export class FairWalkClient {
     this.clockOffset = 0;
     this.ws = null;
     this.welcome = null;
+    this.props = { version: 0, values: {} };
+    this.world = new WorldView();
   }
 
   on(type, fn) { (this.handlers[type] ||= []).push(fn); return this; }
@@ -46,7 +48,13 @@ export class FairWalkClient {
       ws.onopen = () => ws.send(JSON.stringify({ type: "hello", protocol: PROTOCOL, ...credentials }));
       ws.onmessage = (ev) => {
         const msg = JSON.parse(ev.data);
-        if (msg.type === "welcome") { this.welcome = msg; resolve(msg); }
+        if (msg.type === "welcome") {
+          this.welcome = msg; this.props = msg.props;
+          this.world.add(msg.server_time, msg.world);
+          resolve(msg);
+        }
+        if (msg.type === "world") this.world.add(msg.server_time, msg.players);
+        if (msg.type === "props") this.props = { version: msg.version, values: msg.values };
         else if (msg.type === "error" && !this.welcome) reject(new Error(`${msg.code}: ${msg.message}`));
         if (msg.type === "pong") {
           const rtt = performance.now() / 1000 - msg.t;
@@ -62,12 +70,56 @@ export class FairWalkClient {
 
   send(msg) { if (this.ws && this.ws.readyState === WebSocket.OPEN) this.ws.send(JSON.stringify(msg)); }
 
-  pose(physical, virtual) {
+  // head {position [x, y, z], orientation [x, y, z, w]} and hands are optional: they are
+  // relayed to the other players for avatars, in the game's own 3D frame.
+  pose(physical, virtual, head = undefined, hands = undefined) {
     this.seq += 1;
-    this.send({ type: "pose", seq: this.seq, t: performance.now() / 1000, physical, virtual });
+    this.send({ type: "pose", seq: this.seq, t: performance.now() / 1000, physical, virtual, head, hands });
   }
 
+  // A game event to one player (to = player_id) or to everyone else.
+  event(name, data = null, to = undefined) { this.send({ type: "event", name, data, to }); }
+
+  // Change shared room properties; with expect (a version), only if nobody changed them since.
+  setProps(props, expect = undefined) { this.send({ type: "set_props", props, expect }); }
+
+  // The other players now, interpolated between world snapshots (server clock).
+  others() { return this.world.at(Date.now() / 1000 + this.clockOffset); }
+
   close() { clearInterval(this.pinger); if (this.ws) this.ws.close(); }
+}
+
+// The other players as world snapshots show them, drawn a little in the past (DELAY s) so
+// there are two snapshots to interpolate between, as game netcode does (entity interpolation).
+export class WorldView {
+  static DELAY = 0.1;
+  constructor() { this.players = new Map(); } // player_id -> [[server_time, entry], ...]
+
+  add(t, entries) {
+    const seen = new Set();
+    for (const e of entries) {
+      seen.add(e.player_id);
+      const track = this.players.get(e.player_id) || [];
+      track.push([t, e]);
+      while (track.length > 8) track.shift();
+      this.players.set(e.player_id, track);
+    }
+    for (const id of [...this.players.keys()]) if (!seen.has(id)) this.players.delete(id);
+  }
+
+  at(now) {
+    const t = now - WorldView.DELAY, out = [];
+    for (const track of this.players.values()) {
+      let i = track.length - 1;
+      while (i > 0 && track[i - 1][0] > t) i -= 1;
+      const [t1, b] = track[i], [t0, a] = track[Math.max(0, i - 1)];
+      const f = t1 > t0 ? Math.min(1, Math.max(0, (t - t0) / (t1 - t0))) : 1;
+      const lerp = (u, v) => u + (v - u) * f;
+      const heading = a.virtual.heading + angleDiff(b.virtual.heading, a.virtual.heading) * f;
+      out.push({ ...b, virtual: { x: lerp(a.virtual.x, b.virtual.x), y: lerp(a.virtual.y, b.virtual.y), heading } });
+    }
+    return out;
+  }
 }
 
 // A user's physical and virtual pose, and how redirection maps virtual walking onto the
