@@ -4,6 +4,7 @@ Tree::
 
     ClientError
      +-- HttpError       the service answered an HTTP call with an error status
+     +-- UnreachableError  nothing answered at the service's address
      +-- JoinRefusedError     the service refused a player's hello (the error code says why)
      +-- LoadPlanError     a load test asked for more, or elsewhere, than allowed
 """
@@ -23,6 +24,12 @@ class HttpError(ClientError):
         super().__init__(f"{method} {url} answered {status}: {detail}")
         self.status = status
         self.body = body
+
+
+class UnreachableError(ClientError):
+    def __init__(self, url: str, reason: object) -> None:
+        super().__init__(f"no FairWalk service answered at {url}: {reason}")
+        self.url = url
 
 
 class JoinRefusedError(ClientError):

@@ -8,7 +8,7 @@ import urllib.error
 import urllib.request
 from typing import Any
 
-from clients.errors import HttpError
+from clients.errors import HttpError, UnreachableError
 
 
 def request(
@@ -32,6 +32,8 @@ def request(
             raw, status = r.read(), r.status
     except urllib.error.HTTPError as exc:
         raw, status = exc.read(), exc.code
+    except (urllib.error.URLError, OSError) as exc:  # refused, unresolvable, timed out
+        raise UnreachableError(url, getattr(exc, "reason", exc)) from None
     text = raw.decode()
     try:
         return status, json.loads(text) if text else None

@@ -100,33 +100,56 @@ def _bots(args: argparse.Namespace) -> int:
     print(format_summary(summary))
     if args.json:
         with open(args.json, "w") as fh:
-            json.dump(summary, fh, indent=2)
+            # JSON has no NaN (a run without pings has no percentiles): null instead.
+            json.dump(_json_safe(summary), fh, indent=2, allow_nan=False)
     return 0 if summary["failed"] == 0 else 1
+
+
+def _json_safe(value: object) -> object:
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: _json_safe(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_json_safe(v) for v in value]
+    return value
 
 
 def build_parser() -> argparse.ArgumentParser:
     from fairwalk import __version__
+    from server.room.methods import METHODS as ROOM_METHODS
 
-    parser = argparse.ArgumentParser(prog="fairwalk", description=__doc__)
+    parser = argparse.ArgumentParser(
+        prog="fairwalk",
+        description=__doc__,
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
     parser.add_argument("--version", action="version", version=f"fairwalk {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
-    bots = sub.add_parser("bots", help="load-test a server on this machine with bot headsets")
-    bots.add_argument("--server", default="http://127.0.0.1:8000")
-    bots.add_argument("--rooms", type=int, default=1)
-    bots.add_argument("--players", type=int, default=3)
+    fmt = argparse.ArgumentDefaultsHelpFormatter
+    bots = sub.add_parser(
+        "bots", help="load-test a server on this machine with bot headsets", formatter_class=fmt
+    )
+    bots.add_argument("--server", default="http://127.0.0.1:8000", help="the service's URL")
+    bots.add_argument("--rooms", type=int, default=1, help="rooms to create")
+    bots.add_argument("--players", type=int, default=3, help="bots per room")
     bots.add_argument("--rate", type=float, default=90.0, help="poses per second per bot")
     bots.add_argument("--duration", type=float, default=30.0, help="seconds")
     bots.add_argument(
         "--spaces", nargs="*", default=[], help="layout JSON files, one per bot in turn"
     )
-    bots.add_argument("--method", default="bottleneck")
+    bots.add_argument(
+        "--method", default="bottleneck", choices=ROOM_METHODS, help="the rooms' method"
+    )
     bots.add_argument("--procs", type=int, default=1, help="bot processes")
-    bots.add_argument("--seed", type=int, default=0)
+    bots.add_argument("--seed", type=int, default=0, help="seeds the bots' walks")
     bots.add_argument("--json", default=None, help="write the summary here")
     bots.set_defaults(run=_bots)
     from experiments.cli import add_arguments
 
-    sim = sub.add_parser("sim", help="run the paper's experiments in the simulator")
+    sim = sub.add_parser(
+        "sim", help="run the paper's experiments in the simulator", formatter_class=fmt
+    )
     add_arguments(sim)
     sim.set_defaults(run=_sim)
     serve = sub.add_parser("serve", help="run the room service")

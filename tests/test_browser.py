@@ -166,6 +166,7 @@ def test_desktop_client_walks_into_a_wall_turns_and_resumes(
     shot(page, "play")
     state: dict[str, Any] = page.evaluate("window.fairwalk")
     assert state["phase"] == "resetting" and state["resets"] == 1
+    assert state.get("segment", 0) >= 1  # walking at a target started a segment: gains came
     page.keyboard.down("ArrowLeft")
     page.wait_for_function("window.fairwalk.resumes >= 1", timeout=10_000)
     page.keyboard.up("ArrowLeft")

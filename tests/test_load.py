@@ -56,3 +56,23 @@ def test_the_summary_measures_skew_per_room_and_merges_across_processes() -> Non
     assert merged["errors"] == {"rate_limited": 4}
     text = format_summary(merged)
     assert "bots 4" in text and "resets 3" in text  # per room: 2 + 1 + 0, not per bot
+
+
+def test_bots_against_no_server_is_one_line_and_exit_2(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    from fairwalk.cli import main
+
+    assert main(["bots", "--server", "http://127.0.0.1:1", "--duration", "1"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "no FairWalk service answered" in err
+
+
+def test_the_bots_json_summary_has_null_where_a_number_is_missing() -> None:
+    import json
+
+    from fairwalk.cli import _json_safe
+
+    summary = {"ping_ms": {"p50": float("nan"), "p99": float("inf")}, "poses": [1.5, float("nan")]}
+    text = json.dumps(_json_safe(summary), allow_nan=False)
+    assert json.loads(text) == {"ping_ms": {"p50": None, "p99": None}, "poses": [1.5, None]}

@@ -225,6 +225,15 @@ def test_segment_start_is_detected_and_gets_gains() -> None:
 def test_random_target_mode_hands_out_targets_and_refuses_client_targets() -> None:
     h = Harness(target_mode="random", seed=3)
     h.join("a", LARGE)
+    first = h.last("a", "target")  # handed out on joining, so a segment can start
+    assert 2.0 <= math.hypot(first["x"], first["y"]) <= 8.0
+    # Walking toward it starts a segment, whose gains arrive before any reset.
+    bearing = math.atan2(first["y"], first["x"])
+    for i in range(1, 6):
+        h.now += 0.1
+        d = 0.1 * i
+        h.pose("a", (4.0, 4.0, bearing), (d * math.cos(bearing), d * math.sin(bearing), bearing))
+    assert "gains" in h.types("a") and h.room.reset is None
     h.run(h.room.handle("a", Target(type="target", x=1.0, y=1.0), h.now))
     assert h.last("a", "error")["code"] == "target_not_allowed"
     h.room.players["a"].target = (0.1, 0.0)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import hmac
 
 from rdw_core.skeleton import SkeletonTable
+from rdw_sim.walker import random_turn_target
 from server.errors import CloseCode, ErrorCode, ProtocolError, RoomError
 from server.room import resets, views
 from server.room.effects import Close, Effect, Log, Send
@@ -97,7 +98,11 @@ def _attach(room: RoomState, player: Player, now: float, *, rejoin: bool) -> lis
         missed = Resume(reset_id=player.missed_reset, server_time=now, missing=[pid], missed=True)
         effects.append(Send((pid,), missed))
         player.missed_reset = None
-    if room.target_mode == "random" and player.target is not None:
+    if room.target_mode == "random":
+        if player.target is None:
+            # The first target, so the first walk segment (and its gains) can start.
+            player.target = random_turn_target(room.rng, *player.motion.virt)
+            effects.append(Log("target", pid, {"target": list(player.target)}))
         effects.append(Send((pid,), views.target(player)))
     if player.phase is Phase.WALKING:
         effects.append(Send((pid,), views.gains(player)))

@@ -19,7 +19,7 @@ addEventListener("keydown", (ev) => { keys.add(ev.key.toLowerCase()); if (ev.key
 addEventListener("keyup", (ev) => keys.delete(ev.key.toLowerCase()));
 const held = (...names) => names.some((n) => keys.has(n));
 
-client.on("gains", (m) => { gains = m; $("gains").textContent = `gains: segment ${m.segment}, curvature ${m.curvature.toFixed(4)} /m, g_t ${m.translation.toFixed(2)}`; });
+client.on("gains", (m) => { gains = m; state.segment = m.segment; $("gains").textContent = `gains: segment ${m.segment}, curvature ${m.curvature.toFixed(4)} /m, g_t ${m.translation.toFixed(2)}`; });
 client.on("reset", (m) => {
   reset = m; state.phase = "resetting"; state.resets += 1; state.reset_heading = m.heading;
   $("reset-text").textContent = "Reset: stop and turn toward the arrow";
@@ -83,7 +83,10 @@ function desktopLoop() {
     drawArrow(body.ph);
   } else {
     body.turn(turn * TURN * dt);
-    if (held("arrowup", "w")) body.walk(WALK * dt, gains.curvature, gains.translation);
+    if (held("arrowup", "w")) {
+      aimAhead();
+      body.walk(WALK * dt, gains.curvature, gains.translation);
+    }
   }
   client.pose(body.physical(), body.virtual());
   state.physical = body.physical();
@@ -96,6 +99,19 @@ function desktopLoop() {
   drawAgent(ctx, view, body.px, body.py, body.ph);
   drawWorld();
   if (state.phase !== "closed") requestAnimationFrame(desktopLoop);
+}
+
+// A walk segment (and its gains) starts when the player walks toward a target: in a room
+// where clients set targets, walking aims at a point 6 m ahead, renewed when the player
+// turns more than 10 degrees away from it or reaches it.
+function aimAhead() {
+  if (!client.welcome || client.welcome.target_mode !== "client") return;
+  const off = target ? Math.abs(angleDiff(Math.atan2(target[1] - body.vy, target[0] - body.vx), body.vh)) : Infinity;
+  const near = target ? Math.hypot(target[0] - body.vx, target[1] - body.vy) < 0.5 : true;
+  if (off > (10 * Math.PI) / 180 || near) {
+    target = [body.vx + 6 * Math.cos(body.vh), body.vy + 6 * Math.sin(body.vh)];
+    client.send({ type: "target", x: target[0], y: target[1] });
+  }
 }
 
 // The shared world, centred on you: the others' virtual poses, interpolated (never their rooms).
