@@ -74,6 +74,23 @@ def _loopback(host: str) -> bool:
         return False
 
 
+def _schema(args: argparse.Namespace) -> int:
+    """Write the protocol's JSON Schemas (generated from the server's own models)."""
+    from pathlib import Path
+
+    import orjson
+
+    from server.room.schema import client_schema, server_schema
+
+    folder = Path(args.out)
+    folder.mkdir(parents=True, exist_ok=True)
+    for side, schema in (("client", client_schema()), ("server", server_schema())):
+        path = folder / f"{side}.schema.json"
+        path.write_bytes(orjson.dumps(schema, option=orjson.OPT_INDENT_2 | orjson.OPT_SORT_KEYS))
+        print(path)
+    return 0
+
+
 def _sim(args: argparse.Namespace) -> int:
     from experiments.cli import run
 
@@ -162,6 +179,11 @@ def build_parser() -> argparse.ArgumentParser:
         help="serve a non-loopback address with no API keys (anyone may do anything)",
     )
     serve.set_defaults(run=_serve)
+    schema = sub.add_parser(
+        "schema", help="write the WebSocket protocol's JSON Schemas", formatter_class=fmt
+    )
+    schema.add_argument("--out", default="docs/schema", help="folder to write them into")
+    schema.set_defaults(run=_schema)
     demo = sub.add_parser("demo", help="show one controller decision for two players")
     demo.set_defaults(run=_demo)
     return parser

@@ -9,6 +9,7 @@ import shapely
 
 from clients.sim_client.bot import Bot
 from tests.live_server import live_server
+from tests.test_schema import validate_server_frames
 from tests.wsclient import new_room, new_space
 
 ROOMS = [(2.2, 2.2), (5.0, 5.0), (4.0, 3.0)]  # the small room makes resets happen
@@ -55,6 +56,9 @@ def test_bots_in_three_rooms_play_fairly_and_survive_a_drop(tmp_path: Path) -> N
                 by_reset.setdefault(s.reset_id, set()).add((s.vx, s.vy))
         assert all(len(v) == 1 for v in by_reset.values())
         assert st.segments == sorted(set(st.segments))
+    # Every frame the server sent validates against the published schema.
+    seen = set().union(*(validate_server_frames(b.frames) for b in bots))
+    assert {"welcome", "world", "reset", "resume", "gains", "pong"} <= seen
     # The shared world: each bot saw the two others, never itself.
     ids_all = {b.player_id for b in bots}
     for b in bots:

@@ -91,6 +91,7 @@ class Bot:
         self.samples: list[Sample] = []
         self.player_id = ""
         self._worlds_skipped = 0
+        self.frames: list[str] = []  # every frame received, when recording
         self.ws: ClientConnection | None = None
         self.space: PhysicalSpace | None = None
         self.walker = Walker((0.0, 0.0, 0.0), speed=speed)
@@ -126,7 +127,10 @@ class Bot:
         )
         await ws.send(json.dumps({"type": "hello", "protocol": 1, **credentials}))
         while True:
-            msg = json.loads(await asyncio.wait_for(ws.recv(), 5))
+            raw = await asyncio.wait_for(ws.recv(), 5)
+            if self.record:
+                self.frames.append(str(raw))
+            msg = json.loads(raw)
             if msg["type"] == "welcome":
                 break
             if msg["type"] == "error":
@@ -209,6 +213,8 @@ class Bot:
     async def _read(self, ws: ClientConnection) -> None:
         async for raw in ws:
             self.stats.messages_received += 1
+            if self.record:
+                self.frames.append(str(raw))
             if isinstance(raw, str) and raw.startswith(WORLD_PREFIX):
                 # A bot has no avatars to draw: it reads one snapshot a second (who is
                 # there), not all thirty, so a load test measures the server, not its bots.

@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, Depends, FastAPI
 from fastapi.responses import FileResponse, PlainTextResponse
 from fastapi.staticfiles import StaticFiles
 
+from server.room.schema import client_schema, server_schema
 from server.shell.deps import ReaderDep, service
 from server.shell.service import Service
 
@@ -31,6 +32,12 @@ async def metrics(svc: ServiceDep, _: ReaderDep) -> str:
     players = sum(len(r.room.players) for r in svc.rooms.values())
     connected = sum(len(r.conns) for r in svc.rooms.values())
     return svc.metrics.render(len(svc.rooms), players, connected)
+
+
+@router.get("/v1/protocol/{side}.schema.json")
+async def protocol_schema(side: Literal["client", "server"]) -> dict[str, Any]:
+    """The JSON Schema of every WebSocket frame a client sends, or the server sends."""
+    return client_schema() if side == "client" else server_schema()
 
 
 @router.get("/", include_in_schema=False)
