@@ -154,3 +154,24 @@ def test_the_spectator_cap_holds_when_they_come_at_once(tmp_path: Path) -> None:
             assert len(watching) == 1
 
         run(scenario, 20)
+
+
+def test_every_http_error_is_a_problem_document_with_a_code(tmp_path: Path) -> None:
+    keys = (f"server:{SERVER_KEY}", f"read:{READ_KEY}")
+    with live_server(tmp_path, api_keys=keys, max_rooms_per_key=1) as server:
+        base = server.http
+        cases = [
+            ("GET", "/v1/rooms", None, {}, 401, "unauthorized"),
+            ("POST", "/v1/rooms", {}, AS_READER, 403, "forbidden"),
+            ("GET", "/v1/rooms/rm_none", None, AS_READER, 404, "not_found"),
+            ("POST", "/v1/rooms", {"max_players": 0}, AS_SERVER, 422, "invalid_request"),
+            ("POST", "/v1/rooms", {}, AS_SERVER, 201, None),
+            ("POST", "/v1/rooms", {}, AS_SERVER, 429, "quota_exceeded"),
+        ]
+        for method, path, body, headers, status, code in cases:
+            got, problem = http(method, base + path, body, headers)
+            assert got == status, (path, problem)
+            if code is not None:
+                assert problem["code"] == code and problem["status"] == status
+                assert problem["title"] and isinstance(problem["detail"], str)
+                assert problem["type"].endswith(code)

@@ -5,14 +5,13 @@ from __future__ import annotations
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 
-from fastapi import FastAPI, Request
-from fastapi.encoders import jsonable_encoder
+from fastapi import FastAPI
 from fastapi.exceptions import RequestValidationError
 from fastapi.middleware.cors import CORSMiddleware
-from fastapi.responses import JSONResponse
+from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.middleware.trustedhost import TrustedHostMiddleware
 
-from server.shell import routes_pages, routes_rooms, routes_spaces
+from server.shell import problems, routes_pages, routes_rooms, routes_spaces
 from server.shell.deps import parse_keys
 from server.shell.service import Service
 from server.shell.settings import Settings
@@ -50,7 +49,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             allow_methods=["*"],
             allow_headers=["*"],
         )
-    app.add_exception_handler(RequestValidationError, _invalid_request)
+    app.add_exception_handler(RequestValidationError, problems.invalid_request)
+    app.add_exception_handler(StarletteHTTPException, problems.http_error)
     if not api_keys and not settings.insecure:
         # Open, on loopback: only loopback names, so a web page that rebinds its own
         # domain to 127.0.0.1 cannot drive the service from the player's browser.
@@ -60,19 +60,3 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(routes_rooms.router)
     routes_pages.mount_static(app)
     return app
-
-
-async def _invalid_request(_: Request, exc: Exception) -> JSONResponse:
-    """A 422 whose ``detail`` is one readable line naming each bad field (what, where,
-    what was given); the structured list stays under ``errors``."""
-    assert isinstance(exc, RequestValidationError)
-    errors = exc.errors()
-    parts = []
-    for err in errors[:5]:
-        where = ".".join(str(p) for p in err["loc"])
-        given = repr(err.get("input"))
-        given = given if len(given) <= 40 else given[:37] + "..."
-        parts.append(f"{where}: {err['msg']} (got {given})")
-    detail = "; ".join(parts) + (f"; and {len(errors) - 5} more" if len(errors) > 5 else "")
-    errors_out = [{k: v for k, v in e.items() if k in ("loc", "msg", "type")} for e in errors]
-    return JSONResponse({"detail": detail, "errors": jsonable_encoder(errors_out)}, 422)

@@ -27,6 +27,7 @@ from server.shell.deps import (
     identify,
     origin_allowed,
 )
+from server.shell.problems import ApiError
 from server.shell.routes_spaces import refused
 from server.shell.service import BuildRefusedError
 from server.shell.session import player_session, spectate
@@ -73,9 +74,9 @@ async def create_room(body: RoomIn, svc: ServiceDep, caller: WriterDep) -> dict[
         params = ControllerParams(**body.params.model_dump())
         svc.check_room_quota(caller.key)
     except RdwError as exc:
-        raise HTTPException(422, f"bad params: {exc}") from None
+        raise ApiError(422, f"bad params: {exc}", "invalid_params") from None
     except RoomError as exc:
-        raise HTTPException(429, str(exc)) from None
+        raise ApiError(429, str(exc), "quota_exceeded") from None
     config = {
         "method": body.method,
         "max_players": body.max_players,
@@ -151,7 +152,8 @@ async def reserve_seat(
     except RoomError:
         raise HTTPException(404, f"no space {body.space_id}") from None
     except RdwError as exc:
-        raise HTTPException(422, f"space {body.space_id} does not fit this room: {exc}") from None
+        detail = f"space {body.space_id} does not fit this room: {exc}"
+        raise ApiError(422, detail, "space_does_not_fit") from None
     finally:
         live.room.end_reservation()
     player_id = "pl_" + secrets.token_hex(6)
@@ -161,7 +163,9 @@ async def reserve_seat(
             player_id, body.name, body.space_id, table, now, body.speed
         )
     except RoomError as exc:
-        raise HTTPException(409, str(exc)) from None
+        raise ApiError(
+            409, str(exc), "room_full" if "full" in str(exc) else "room_closed"
+        ) from None
     svc.dispatch(live, effects)
     settings = svc.settings
     token = svc.signer.issue(room_id, player_id, now + settings.seat_ttl)

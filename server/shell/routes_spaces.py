@@ -23,6 +23,7 @@ from rdw_core.skeleton import SkeletonTable
 from rdw_core.space import MAX_OBSTACLES, MAX_VERTICES, PhysicalSpace
 from server.errors import RoomError
 from server.shell.deps import ReaderDep, ServiceDep, WriterDep, finite
+from server.shell.problems import ApiError
 from server.shell.service import BuildRefusedError
 
 router = APIRouter(prefix="/v1/spaces")
@@ -84,13 +85,13 @@ async def _space(layout: LayoutIn, params: ControllerParams) -> PhysicalSpace:
     try:
         return await asyncio.to_thread(build_space, layout, params)
     except RdwError as exc:
-        raise HTTPException(422, str(exc)) from None
+        raise ApiError(422, str(exc), "invalid_space") from None
 
 
 def refused(exc: BuildRefusedError) -> HTTPException:
     if exc.busy:
-        return HTTPException(503, str(exc), headers={"Retry-After": "30"})
-    return HTTPException(422, str(exc))
+        return ApiError(503, str(exc), "builder_busy", headers={"Retry-After": "30"})
+    return ApiError(422, str(exc), "build_too_costly")
 
 
 @router.post("", status_code=201)
@@ -170,6 +171,6 @@ async def delete_space(space_id: str, svc: ServiceDep, _: WriterDep) -> Response
     if await asyncio.to_thread(svc.store.space, space_id) is None:
         raise HTTPException(404, f"no space {space_id}")
     if svc.space_in_use(space_id):
-        raise HTTPException(409, f"space {space_id} is used by a live room")
+        raise ApiError(409, f"space {space_id} is used by a live room", "space_in_use")
     await asyncio.wrap_future(svc.store.delete_space(space_id))
     return Response(status_code=204)

@@ -1,0 +1,82 @@
+"""One shape for every HTTP error: RFC 9457 problem details (``application/problem+json``).
+
+``{"type", "title", "status", "detail", "code"}``; ``code`` is stable and shares its
+namespace with the WebSocket error codes, ``detail`` is one readable line (validation
+errors name each field, the structured list stays under ``errors``).
+"""
+
+from __future__ import annotations
+
+from http import HTTPStatus
+from typing import Any
+
+from fastapi import HTTPException, Request
+from fastapi.encoders import jsonable_encoder
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import JSONResponse
+from starlette.exceptions import HTTPException as StarletteHTTPException
+
+TYPE_BASE = "https://github.com/fairwalk/fairwalk/blob/main/docs/protocol.md#"
+
+# The code of an error raised without one, by status.
+DEFAULT_CODES = {
+    400: "bad_request",
+    401: "unauthorized",
+    403: "forbidden",
+    404: "not_found",
+    405: "method_not_allowed",
+    409: "conflict",
+    413: "body_too_large",
+    422: "invalid_request",
+    429: "quota_exceeded",
+    503: "busy",
+}
+
+
+class ApiError(HTTPException):
+    """An HTTP error with its stable ``code``."""
+
+    def __init__(
+        self, status: int, detail: str, code: str, headers: dict[str, str] | None = None
+    ) -> None:
+        super().__init__(status, detail, headers)
+        self.code = code
+
+
+def problem(status: int, detail: str, code: str | None = None, **extra: Any) -> JSONResponse:
+    code = code or DEFAULT_CODES.get(status, "error")
+    body = {
+        "type": TYPE_BASE + code,
+        "title": HTTPStatus(status).phrase,
+        "status": status,
+        "detail": detail,
+        "code": code,
+        **extra,
+    }
+    return JSONResponse(jsonable_encoder(body), status, media_type="application/problem+json")
+
+
+async def http_error(_: Request, exc: Exception) -> JSONResponse:
+    assert isinstance(exc, StarletteHTTPException)
+    if type(exc).__module__ == "starlette.middleware.body_limit":
+        raise exc  # the body limit's own signal: its middleware answers (413), not us
+    code = exc.code if isinstance(exc, ApiError) else None
+    response = problem(exc.status_code, str(exc.detail), code)
+    for name, value in (exc.headers or {}).items():
+        response.headers[name] = value
+    return response
+
+
+async def invalid_request(_: Request, exc: Exception) -> JSONResponse:
+    """A 422 whose ``detail`` names each bad field (what, where, what was given)."""
+    assert isinstance(exc, RequestValidationError)
+    errors = exc.errors()
+    parts = []
+    for err in errors[:5]:
+        where = ".".join(str(p) for p in err["loc"])
+        given = repr(err.get("input"))
+        given = given if len(given) <= 40 else given[:37] + "..."
+        parts.append(f"{where}: {err['msg']} (got {given})")
+    detail = "; ".join(parts) + (f"; and {len(errors) - 5} more" if len(errors) > 5 else "")
+    listed = [{k: v for k, v in e.items() if k in ("loc", "msg", "type")} for e in errors]
+    return problem(422, detail, "invalid_request", errors=listed)
