@@ -230,3 +230,25 @@ def test_a_build_past_its_timeout_is_a_503_not_a_500(tmp_path: Path) -> None:
         assert status == 503 and "0.5 s" in body["detail"]
         status, _ = http("POST", f"{server.http}/v1/spaces", {"boundary": [[0, 0], [3, 0], [3, 3]]})
         assert status == 201  # the builder goes on
+
+
+def test_a_unity_play_area_is_not_mirrored_and_a_webxr_one_is(tmp_path: Path) -> None:
+    """The same floor points read in Unity's frame ((x, z) as it is) and WebXR's ((x, -z))."""
+    points = [
+        {"x": -1.0, "z": 0.0},
+        {"x": 2.0, "z": 0.0},
+        {"x": 2.0, "z": 3.0},
+        {"x": -1.0, "z": 1.0},
+    ]
+    with live_server(tmp_path) as server:
+        base = server.http
+        unity = http("POST", f"{base}/v1/spaces", {"frame": "unity", "bounds_geometry": points})[1]
+        webxr = http("POST", f"{base}/v1/spaces", {"bounds_geometry": points})[1]
+        got_u = http("GET", f"{base}/v1/spaces/{unity['id']}")[1]["boundary"]
+        got_w = http("GET", f"{base}/v1/spaces/{webxr['id']}")[1]["boundary"]
+        assert {tuple(p) for p in got_u} == {(p["x"], p["z"]) for p in points}
+        assert {tuple(p) for p in got_w} == {(p["x"], -p["z"]) for p in points}
+        status, body = http(
+            "POST", f"{base}/v1/spaces", {"frame": "unreal", "bounds_geometry": points}
+        )
+        assert status == 422 and "frame" in body["detail"]

@@ -12,7 +12,7 @@ import asyncio
 import contextlib
 import secrets
 import time
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, HTTPException, Response
 from pydantic import BaseModel, ConfigDict, Field, model_validator
@@ -40,8 +40,10 @@ class FloorPoint(BaseModel):
 
 
 class LayoutIn(BaseModel):
-    """A room layout in metres (``boundary`` and ``obstacles``), or a WebXR bounded floor
-    (``bounds_geometry``)."""
+    """A room layout in metres (``boundary`` and ``obstacles``, in FairWalk's floor frame),
+    or a runtime's floor outline (``bounds_geometry``: points ``{x, z}`` in the ``frame``
+    they come from: ``"webxr"``, right-handed with -z forward, or ``"unity"``, left-handed
+    with +z forward; see docs/unity.md)."""
 
     model_config = ConfigDict(allow_inf_nan=False)
     name: Annotated[str, Field(max_length=200)] = ""
@@ -51,6 +53,7 @@ class LayoutIn(BaseModel):
         Field(max_length=MAX_OBSTACLES),
     ] = Field(default_factory=list)
     bounds_geometry: Annotated[list[FloorPoint], Field(max_length=MAX_VERTICES)] | None = None
+    frame: Literal["webxr", "unity"] = "webxr"
 
     @model_validator(mode="after")
     def _one_outline(self) -> LayoutIn:
@@ -63,10 +66,13 @@ class LayoutIn(BaseModel):
         return self
 
     def outline(self) -> list[Point]:
-        if self.bounds_geometry is not None:
-            # WebXR floor (x, z) with -z forward maps to our right-handed (x, y) = (x, -z).
-            return [(p.x, -p.z) for p in self.bounds_geometry]
-        return list(self.boundary or [])
+        if self.bounds_geometry is None:
+            return list(self.boundary or [])
+        if self.frame == "unity":
+            # Unity's floor (x, z), +z forward, seen from above, is our (x, y) as it is.
+            return [(p.x, p.z) for p in self.bounds_geometry]
+        # WebXR floor (x, z) with -z forward maps to our right-handed (x, y) = (x, -z).
+        return [(p.x, -p.z) for p in self.bounds_geometry]
 
 
 def build_space(layout: LayoutIn, params: ControllerParams) -> PhysicalSpace:
