@@ -77,9 +77,9 @@ def test_a_busy_room_does_not_delay_another_rooms_reset(tmp_path: Path) -> None:
             await asyncio.sleep(0.3)
             await walk_to_wall(p)
             await p.expect("reset", timeout=2)
-            assert svc.metrics.fallback_resets == 0
-            assert svc.metrics.decision_seconds["reset"].n == 1
-            assert svc.metrics.decision_seconds["reset"].total < 1.0
+            assert svc.metrics.value("fairwalk_fallback_resets_total") == 0
+            assert svc.metrics.value("fairwalk_decision_seconds_count", kind="reset") == 1
+            assert svc.metrics.value("fairwalk_decision_seconds_sum", kind="reset") < 1.0
 
         run(scenario, 30)
 
@@ -216,7 +216,7 @@ def test_a_flood_of_segment_starts_runs_only_the_decisions_still_wanted(tmp_path
                 await p.pose(x, 1.5, 0.0, x - 1.0, 0.0)
                 starts += 1
             await asyncio.sleep(1.0)
-            ran = server.service.metrics.decision_seconds["segment"].n
+            ran = server.service.metrics.value("fairwalk_decision_seconds_count", kind="segment")
             assert 0 < ran < starts / 2, (ran, starts)
 
         run(scenario, 30)

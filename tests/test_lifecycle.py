@@ -266,7 +266,7 @@ def test_an_error_reply_to_a_full_queue_drops_the_reader(tmp_path: Path) -> None
             live.conns["pl_x"] = conn
             for _ in range(4):
                 service.send_error(conn, ErrorCode.INVALID_MESSAGE, "bad frame", live)
-            assert conn.closed and service.metrics.dropped_slow == 1
+            assert conn.closed and service.metrics.value("fairwalk_slow_consumers_total") == 1
             assert "pl_x" not in live.conns
         finally:
             await service.stop()

@@ -314,9 +314,30 @@ def test_a_table_stored_in_an_older_format_is_built_again(tmp_path: Path) -> Non
             np.testing.assert_array_equal(table.t_max, SkeletonTable.build(space, params).t_max)
             service.tables.clear()  # the rebuilt table was stored: it loads without a build
             again = await service.table_for("sp_old", params)
-            assert service.metrics.build_seconds.n == 1
+            assert service.metrics.value("fairwalk_table_build_seconds_count") == 1
             np.testing.assert_array_equal(again.t_max, table.t_max)
         finally:
             await service.stop()
+
+    run(scenario, 30)
+
+
+def test_metrics_parse_as_prometheus_text_and_time_the_resets(srv: LiveServer) -> None:
+    from prometheus_client.parser import text_string_to_metric_families
+
+    async def scenario() -> None:
+        _, (a, b, c) = await join_three(srv)
+        await walk_to_wall(a)
+        resets = [await p.expect("reset") for p in (a, b, c)]
+        await asyncio.gather(*(p.finish_reset(r) for p, r in zip((a, b, c), resets, strict=True)))
+        await a.expect("resume")
+        _, text = await ahttp("GET", f"{srv.http}/metrics")
+        families = {f.name: f for f in text_string_to_metric_families(text)}
+        samples = {s.name: s.value for f in families.values() for s in f.samples if not s.labels}
+        assert samples["fairwalk_rooms"] == 1 and samples["fairwalk_connections"] == 3
+        assert samples["fairwalk_reset_duration_seconds_count"] == 1
+        assert 0.3 < samples["fairwalk_reset_duration_seconds_sum"] < 5.0
+        assert "fairwalk_event_loop_lag_seconds" in families
+        assert families["fairwalk_decision_seconds"].type == "histogram"
 
     run(scenario, 30)

@@ -199,6 +199,14 @@ class Room:
             effects += self.close(now, "empty")
         return effects
 
+    def reset_started(self, reset_id: int) -> float | None:
+        """When common reset ``reset_id`` started, while the timeline still holds it."""
+        for entry in self.state.timeline:
+            if entry["reset_id"] == reset_id:
+                started: float = entry["started"]
+                return started
+        return None
+
     @property
     def next_sync(self) -> float:
         """When the next world snapshot is due (server time)."""

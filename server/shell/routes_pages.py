@@ -6,8 +6,9 @@ from pathlib import Path
 from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, Depends, FastAPI
-from fastapi.responses import FileResponse, PlainTextResponse
+from fastapi.responses import FileResponse, Response
 from fastapi.staticfiles import StaticFiles
+from prometheus_client import CONTENT_TYPE_LATEST
 
 from server.room.schema import client_schema, server_schema
 from server.shell.deps import ReaderDep, service
@@ -27,11 +28,11 @@ async def healthz(svc: ServiceDep) -> dict[str, Any]:
     }
 
 
-@router.get("/metrics", response_class=PlainTextResponse)
-async def metrics(svc: ServiceDep, _: ReaderDep) -> str:
-    players = sum(len(r.room.players) for r in svc.rooms.values())
-    connected = sum(len(r.conns) for r in svc.rooms.values())
-    return svc.metrics.render(len(svc.rooms), players, connected)
+@router.get("/metrics")
+async def metrics(svc: ServiceDep, _: ReaderDep) -> Response:
+    """Prometheus text exposition (rooms, players, messages, resets and their duration,
+    fallbacks, decision latency, event-loop lag, table builds)."""
+    return Response(svc.metrics.render(), media_type=CONTENT_TYPE_LATEST)
 
 
 @router.get("/v1/protocol/{side}.schema.json")

@@ -75,6 +75,17 @@ class Service:
         )
         self.rooms: dict[str, LiveRoom] = {}
         self.metrics = Metrics()
+        self.metrics.gauge("fairwalk_rooms", "Live rooms.", lambda: len(self.rooms))
+        self.metrics.gauge(
+            "fairwalk_players",
+            "Seated players.",
+            lambda: sum(len(r.room.players) for r in self.rooms.values()),
+        )
+        self.metrics.gauge(
+            "fairwalk_connections",
+            "Open player connections.",
+            lambda: sum(len(r.conns) for r in self.rooms.values()),
+        )
         self.tables: dict[str, SkeletonTable] = {}
         self._building: dict[str, asyncio.Future[SkeletonTable]] = {}
         self.decisions = WorkerPool(
@@ -144,7 +155,7 @@ class Service:
         expected = time.monotonic() + interval
         while True:
             await asyncio.sleep(max(0.0, expected - time.monotonic()))
-            self.metrics.loop_lag = max(0.0, time.monotonic() - expected)
+            self.metrics.loop_lag.observe(max(0.0, time.monotonic() - expected))
             expected = time.monotonic() + interval
             now = self.now()
             for live in list(self.rooms.values()):
@@ -327,19 +338,24 @@ class Service:
                 case Send(to=to, message=message):
                     text = encode(message)
                     if isinstance(message, Error):
-                        self.metrics.errors_sent += 1
+                        self.metrics.errors_sent.inc()
                     for pid in to:
                         conn = live.conns.get(pid)
                         if conn is None:
                             continue
                         if conn.push(text):
-                            self.metrics.messages_out += 1
+                            self.metrics.messages_out.inc()
                         else:
                             self._drop_slow(live, conn)
+                case Log(kind="resume", data=data):
+                    self._log(live, eff, now)
+                    started = live.room.reset_started(data["reset_id"])
+                    if started is not None:
+                        self.metrics.reset_seconds.observe(now - started)
                 case Log():
                     self._log(live, eff, now)
                 case DecideReset():
-                    self.metrics.resets += 1
+                    self.metrics.resets.inc()
                     self._spawn(live, self._decide_reset(live, eff))
                 case DecideSegment():
                     self._spawn(live, self._decide_segment(live, eff))
@@ -360,7 +376,7 @@ class Service:
         )
 
     def _drop_slow(self, live: LiveRoom, conn: Connection) -> None:
-        self.metrics.dropped_slow += 1
+        self.metrics.dropped_slow.inc()
         live.conns.pop(conn.player_id, None)
         conn.close(CloseCode.POLICY)
         self.dispatch(live, live.room.disconnect(conn.player_id, self.now()))
@@ -381,7 +397,7 @@ class Service:
                 return None
             t0 = time.perf_counter()
             result = await self.decisions.run(fn, *args)
-            self.metrics.decision_seconds[kind].observe(time.perf_counter() - t0)
+            self.metrics.decision_seconds.labels(kind).observe(time.perf_counter() - t0)
             return result
 
     async def _decide_reset(self, live: LiveRoom, eff: DecideReset) -> None:
@@ -396,7 +412,7 @@ class Service:
             )
         except TimeoutError:
             # Players are walking toward a wall: a safe heading now beats the best one late.
-            self.metrics.fallback_resets += 1
+            self.metrics.fallback_resets.inc()
             log.warning("room %s: reset %d fell back", room.room_id, eff.reset_id)
             self.dispatch(live, room.fall_back(eff.reset_id, self.now()))
             decisions = await self._settle(room.room_id, call)
@@ -451,6 +467,6 @@ class Service:
     ) -> None:
         """An ``error`` straight from the shell (not from a room), counted like the others;
         a player whose queue is full is dropped, as for any other message."""
-        self.metrics.errors_sent += 1
+        self.metrics.errors_sent.inc()
         if not conn.push(encode(Error(code=code, message=message))) and live is not None:
             self._drop_slow(live, conn)

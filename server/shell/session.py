@@ -181,7 +181,7 @@ async def _pump(service: Service, live: LiveRoom, conn: Connection) -> None:
             return
         if raw is None:
             return
-        service.metrics.messages_in += 1
+        service.metrics.messages_in.inc()
         if len(raw) > service.settings.max_frame:
             service.send_error(
                 conn,
