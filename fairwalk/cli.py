@@ -42,12 +42,19 @@ def _demo(_: argparse.Namespace) -> int:
 
 def _serve(args: argparse.Namespace) -> int:
     """Run the room service on uvicorn (settings: flags, else FAIRWALK_* variables)."""
+    from server.shell import logs
     from server.shell.runner import make_server
     from server.shell.settings import Settings
 
     settings = Settings.from_env(
-        host=args.host, port=args.port, data_dir=args.data_dir, insecure=args.insecure or None
+        host=args.host,
+        port=args.port,
+        data_dir=args.data_dir,
+        insecure=args.insecure or None,
+        log_level=args.log_level,
+        log_format=args.log_format,
     )
+    logs.configure(settings.log_level, settings.log_format)
     print(f"FairWalk on http://{settings.host}:{settings.port} (data in {settings.data_dir})")
     if not settings.api_keys:
         if not (_loopback(settings.host) or settings.insecure):
@@ -173,6 +180,15 @@ def build_parser() -> argparse.ArgumentParser:
     serve.add_argument("--host", default=None, help="bind address (default 127.0.0.1)")
     serve.add_argument("--port", type=int, default=None, help="port (default 8000)")
     serve.add_argument("--data-dir", default=None, help="where SQLite and the secret live")
+    serve.add_argument(
+        "--log-level",
+        default=None,
+        choices=("debug", "info", "warning", "error"),
+        help="the service log's level (default info)",
+    )
+    serve.add_argument(
+        "--log-format", default=None, choices=("text", "json"), help="log lines (default text)"
+    )
     serve.add_argument(
         "--insecure",
         action="store_true",

@@ -51,3 +51,34 @@ def test_serve_starts_answers_and_shuts_down(tmp_path: Path) -> None:
                 proc.kill()
             if proc.stdout:
                 proc.stdout.close()
+
+
+def test_serve_logs_one_json_line_per_room_event(tmp_path: Path) -> None:
+    port = _free_port()
+    env = {**os.environ, "FAIRWALK_DATA_DIR": str(tmp_path / "data")}
+    cmd = [sys.executable, "-m", "fairwalk", "serve", "--port", str(port), "--log-format", "json"]
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    try:
+        deadline = time.monotonic() + 20
+        while True:
+            try:
+                req = urllib.request.Request(
+                    f"http://127.0.0.1:{port}/v1/rooms", data=b"{}", method="POST",
+                    headers={"Content-Type": "application/json"},
+                )  # fmt: skip
+                with urllib.request.urlopen(req, timeout=1) as r:
+                    room = json.loads(r.read())["id"]
+                    break
+            except OSError:
+                assert proc.poll() is None
+                assert time.monotonic() < deadline, "the service did not come up"
+                time.sleep(0.1)
+    finally:
+        proc.send_signal(signal.SIGINT)
+        proc.wait(timeout=15)
+        err = proc.stderr.read().decode() if proc.stderr else ""
+        if proc.stderr:
+            proc.stderr.close()
+    lines = [json.loads(line) for line in err.splitlines() if line.startswith("{")]
+    created = [x for x in lines if x.get("kind") == "room_created"]
+    assert created and created[0]["room"] == room and created[0]["level"] == "info"

@@ -30,7 +30,7 @@ from server.room.messages import Error, encode
 from server.room.room import Room
 from server.room.state import RoomConfig
 from server.room.tokens import SeatSigner
-from server.shell import workers
+from server.shell import logs, workers
 from server.shell.connection import Connection
 from server.shell.metrics import Metrics
 from server.shell.pools import PoolClosedError, PoolFullError, WorkerPool
@@ -339,6 +339,13 @@ class Service:
                     text = encode(message)
                     if isinstance(message, Error):
                         self.metrics.errors_sent.inc()
+                        logs.EVENTS.info(
+                            "room=%s error=%s to=%s",
+                            live.room.room_id,
+                            message.code,
+                            ",".join(to),
+                            extra={"fields": {"room": live.room.room_id, "error": message.code}},
+                        )
                     for pid in to:
                         conn = live.conns.get(pid)
                         if conn is None:
@@ -370,6 +377,8 @@ class Service:
         task.add_done_callback(live.tasks.discard)
 
     def _log(self, live: LiveRoom, eff: Log, now: float) -> None:
+        if eff.kind in logs.LOGGED_KINDS:
+            logs.event(live.room.room_id, eff.kind, eff.player_id, eff.data)
         live.event_seq += 1
         self.store.append_events(
             [(live.room.room_id, live.event_seq, now, eff.kind, eff.player_id, eff.data)]

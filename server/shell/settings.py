@@ -54,6 +54,9 @@ class Settings:
     max_pending_builds: int = 4
     max_build_cost: float = 2e9
     max_preview_cost: float = 5e7
+    # The service log: level, and "text" or "json" lines.
+    log_level: str = "info"
+    log_format: str = "text"
     # The event log commits at least this often, whatever the load.
     commit_interval: float = 0.05
 
