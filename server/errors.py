@@ -16,6 +16,7 @@ class ErrorCode(enum.StrEnum):
     """Stable codes of ``error`` messages."""
 
     BAD_JSON = "bad_json"
+    BINARY_FRAME = "binary_frame"
     UNKNOWN_TYPE = "unknown_type"
     INVALID_MESSAGE = "invalid_message"
     HELLO_REQUIRED = "hello_required"

@@ -167,3 +167,22 @@ def test_after_a_reconnect_the_first_pose_may_be_anywhere() -> None:
     h.pose("a", (3.0, 2.0, math.pi), (2.0, 0.5, 0.0))
     assert "error" not in h.types("a")
     assert h.room.players["a"].motion.phys == (3.0, 2.0, math.pi)
+
+
+def test_a_reconnect_after_the_grace_period_says_the_token_expired() -> None:
+    import pytest
+
+    from server.errors import ProtocolError
+
+    h = Harness()
+    h.join("a", SMALL)
+    token = h.room.players["a"].reconnect_token
+    h.run(h.room.disconnect("a", h.now))
+    h.now += 31.0  # past the 30 s grace
+    h.run(h.room.tick(h.now))
+    with pytest.raises(ProtocolError) as refused:
+        h.room.reconnect(token, h.now)
+    assert refused.value.code == "token_expired"
+    with pytest.raises(ProtocolError) as unknown:
+        h.room.reconnect("not-a-token", h.now)
+    assert unknown.value.code == "bad_token"

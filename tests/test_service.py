@@ -91,10 +91,11 @@ def test_a_wall_resets_every_player_and_all_resume(srv: LiveServer) -> None:
         ('{"type": "ping", "t": 1e999}', "bad_json"),
         ('{"type": "target", "x": 1e9, "y": 0}', "invalid_message"),
         ("[1, 2]", "invalid_message"),
+        (b'{"type": "ping", "t": 0}', "binary_frame"),
     ],
 )
 def test_bad_frames_get_a_stable_error_and_the_room_goes_on(
-    srv: LiveServer, frame: str, code: str
+    srv: LiveServer, frame: str | bytes, code: str
 ) -> None:
     async def scenario() -> None:
         _, (a, b, _c) = await join_three(srv)

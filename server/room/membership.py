@@ -12,6 +12,8 @@ from server.room.effects import Close, Effect, Log, Send
 from server.room.messages import PlayerLeft, Resume
 from server.room.state import Lifecycle, Phase, Player, RoomState
 
+EXPIRED_TOKENS_KEPT = 64
+
 
 def reserve_seat(
     room: RoomState,
@@ -63,7 +65,14 @@ def reconnect(room: RoomState, token: str, now: float) -> tuple[str, list[Effect
             if player.connected:
                 effects.append(Close(player.player_id, CloseCode.REPLACED, "replaced"))
             return player.player_id, effects + _attach(room, player, now, rejoin=True)
-    raise ProtocolError(ErrorCode.BAD_TOKEN, "unknown or expired reconnect token")
+    for expired in room.expired_tokens:
+        if hmac.compare_digest(expired.encode(), wanted):
+            raise ProtocolError(
+                ErrorCode.TOKEN_EXPIRED,
+                f"the seat was given up after {room.config.reconnect_grace:g} s away; "
+                "reserve a new one",
+            )
+    raise ProtocolError(ErrorCode.BAD_TOKEN, "unknown reconnect token")
 
 
 def _open(room: RoomState) -> None:
@@ -128,6 +137,9 @@ def leave(room: RoomState, player_id: str, reason: str, now: float) -> list[Effe
     player = room.players.pop(player_id, None)
     if player is None:
         return []
+    if reason == "timeout":  # so a late reconnect hears why, not just "unknown"
+        room.expired_tokens.append(player.reconnect_token)
+        del room.expired_tokens[:-EXPIRED_TOKENS_KEPT]
     effects: list[Effect] = [
         Send(room.others(player_id), PlayerLeft(player_id=player_id, reason=reason)),
         Log("leave", player_id, {"reason": reason}),

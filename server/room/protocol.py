@@ -59,7 +59,7 @@ class Hand(Head):
 class Pose(_Msg):
     type: Literal["pose"]
     seq: Annotated[int, Field(ge=0, le=2**53)]
-    t: _TIME
+    t: _TIME | None = None  # the client's clock, for its own records; the server uses its own
     physical: Pose2D
     virtual: Pose2D
     # The virtual head (and hands) in 3D, for the other players' avatars; optional.
@@ -155,6 +155,8 @@ _SIZE_CODES = {ErrorCode.EVENT_TOO_LARGE.value, ErrorCode.PROPS_TOO_LARGE.value}
 
 def parse_client_message(raw: str | bytes) -> ClientMessage:
     """Parse one frame; raises :class:`ProtocolError` naming what is wrong."""
+    if isinstance(raw, bytes):
+        raise ProtocolError(ErrorCode.BINARY_FRAME, "frames are JSON text, not binary")
     try:
         data = orjson.loads(raw)
     except orjson.JSONDecodeError as exc:

@@ -177,6 +177,7 @@ class RoomState:
     next_reset: int = 1
     empty_since: float | None = None
     reserving: int = 0  # seats being prepared by the shell right now
+    expired_tokens: list[str] = field(default_factory=list)  # of seats given up, newest last
     # The shared world: properties with a version (compare-and-set), and when the next
     # world snapshot is due and what the last one showed (only changes are sent).
     props: dict[str, Any] = field(default_factory=dict)
