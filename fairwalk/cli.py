@@ -42,18 +42,26 @@ def _demo(_: argparse.Namespace) -> int:
 
 def _serve(args: argparse.Namespace) -> int:
     """Run the room service on uvicorn (settings: flags, else FAIRWALK_* variables)."""
+    from pydantic import ValidationError
+
     from server.shell import logs
     from server.shell.runner import make_server
     from server.shell.settings import Settings
 
-    settings = Settings.from_env(
-        host=args.host,
-        port=args.port,
-        data_dir=args.data_dir,
-        insecure=args.insecure or None,
-        log_level=args.log_level,
-        log_format=args.log_format,
-    )
+    try:
+        settings = Settings.from_env(
+            host=args.host,
+            port=args.port,
+            data_dir=args.data_dir,
+            insecure=args.insecure or None,
+            log_level=args.log_level,
+            log_format=args.log_format,
+        )
+    except ValidationError as exc:
+        err = exc.errors()[0]
+        name = "FAIRWALK_" + str(err["loc"][0]).upper() if err["loc"] else "a setting"
+        print(f"fairwalk serve: {name}: {err['msg']}", file=sys.stderr)
+        return 2
     logs.configure(settings.log_level, settings.log_format)
     print(f"FairWalk on http://{settings.host}:{settings.port} (data in {settings.data_dir})")
     if not settings.api_keys:
@@ -67,6 +75,14 @@ def _serve(args: argparse.Namespace) -> int:
             return 2
         print("open: no API keys are set, so every caller may create, seat and delete")
     make_server(settings).run()
+    return 0
+
+
+def _settings_table(_: argparse.Namespace) -> int:
+    """Print the settings as the README's table (generated from the settings' own fields)."""
+    from server.shell.settings import settings_table
+
+    print(settings_table())
     return 0
 
 
@@ -200,6 +216,8 @@ def build_parser() -> argparse.ArgumentParser:
     )
     schema.add_argument("--out", default="docs/schema", help="folder to write them into")
     schema.set_defaults(run=_schema)
+    table = sub.add_parser("settings", help="print every FAIRWALK_* setting as a table")
+    table.set_defaults(run=_settings_table)
     demo = sub.add_parser("demo", help="show one controller decision for two players")
     demo.set_defaults(run=_demo)
     return parser

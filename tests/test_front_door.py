@@ -82,3 +82,24 @@ def test_serve_logs_one_json_line_per_room_event(tmp_path: Path) -> None:
     lines = [json.loads(line) for line in err.splitlines() if line.startswith("{")]
     created = [x for x in lines if x.get("kind") == "room_created"]
     assert created and created[0]["room"] == room and created[0]["level"] == "info"
+
+
+def test_the_readme_lists_every_setting_as_the_code_defines_it() -> None:
+    from server.shell.settings import settings_table
+
+    readme = (Path(__file__).resolve().parent.parent / "README.md").read_text()
+    start, end = "<!-- settings:start -->\n", "\n<!-- settings:end -->"
+    shown = readme[readme.index(start) + len(start) : readme.index(end)]
+    assert shown == settings_table(), "run `fairwalk settings` and paste it into the README"
+
+
+def test_a_bad_setting_stops_serve_with_one_line_naming_it() -> None:
+    env = {**os.environ, "FAIRWALK_PORT": "eighty"}
+    done = subprocess.run(
+        [sys.executable, "-m", "fairwalk", "serve"], env=env, capture_output=True, text=True
+    )
+    assert done.returncode == 2
+    assert done.stderr.strip().splitlines() == [
+        "fairwalk serve: FAIRWALK_PORT: Input should be a valid integer, unable to parse "
+        "string as an integer"
+    ]

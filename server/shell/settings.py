@@ -1,89 +1,105 @@
-"""Service settings: defaults, then ``FAIRWALK_*`` environment variables, then CLI flags."""
+"""Service settings: defaults, then ``FAIRWALK_*`` environment variables, then CLI flags.
+
+pydantic-settings reads and checks them: a bad value stops the service with a message
+naming the variable. Lists (``FAIRWALK_API_KEYS``, ``FAIRWALK_CORS_ORIGINS``) are comma
+separated. :func:`settings_table` renders the README's table of them.
+"""
 
 from __future__ import annotations
 
 import math
 import os
-from dataclasses import dataclass, fields, replace
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any, Literal
+
+from pydantic import Field, field_validator
+from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
+
+Words = Annotated[tuple[str, ...], NoDecode]
+PREFIX = "FAIRWALK_"
 
 
-@dataclass(frozen=True, kw_only=True)
-class Settings:
-    host: str = "127.0.0.1"
-    port: int = 8000
-    data_dir: Path = Path("data")
-    # Access: "role:key" entries (roles: server, read). None configured: the service is
-    # open, which `serve` allows on loopback only unless told `insecure`.
-    api_keys: tuple[str, ...] = ()
-    insecure: bool = False
-    # Browser origins allowed to open WebSockets and call the API (besides the page's own).
-    cors_origins: tuple[str, ...] = ()
-    public_url: str | None = None  # base for ws_url in seat replies; derived from the request
-    # Quotas.
-    max_rooms: int = 256
-    max_rooms_per_key: int = 64
-    max_spectators: int = 8
-    max_body: int = 2 * 1024 * 1024
-    # Room life cycle (seconds).
-    seat_ttl: float = 15.0
-    hello_timeout: float = 5.0
-    reconnect_grace: float = 30.0
-    reset_timeout: float = 20.0
-    empty_room_ttl: float = 60.0
-    pose_log_hz: float = 5.0
-    # Plausibility of poses: a person walks, runs a little, and turns.
-    max_walk_speed: float = 3.0
-    max_turn_rate: float = 4 * math.pi
-    reset_heading_tolerance: float = math.radians(20.0)
-    # WebSocket limits.
-    max_frame: int = 16 * 1024
-    max_messages_per_second: float = 240.0
-    outgoing_queue: int = 256
-    ping_interval: float = 5.0
-    ping_timeout: float = 10.0
-    tick_interval: float = 0.1
-    world_tick: float = 0.1  # the longest the world loop sleeps (it wakes when one is due)
-    # Worker processes: decisions under a deadline, table builds under a cost budget.
-    decision_workers: int = 2
-    decision_deadline: float = 0.15
-    decision_timeout: float = 10.0
-    build_workers: int = 1
-    build_timeout: float = 900.0
-    max_pending_builds: int = 4
-    max_build_cost: float = 2e9
-    max_preview_cost: float = 5e7
-    # The service log: level, and "text" or "json" lines.
-    log_level: str = "info"
-    log_format: str = "text"
-    # The event log commits at least this often, whatever the load.
-    commit_interval: float = 0.05
+def _f(default: Any, doc: str, **bounds: Any) -> Any:
+    return Field(default, description=doc, **bounds)
+
+
+class Settings(BaseSettings):
+    model_config = SettingsConfigDict(env_prefix=PREFIX, frozen=True, extra="ignore")
+
+    host: str = _f("127.0.0.1", "bind address")
+    port: int = _f(8000, "port", ge=0, le=65535)
+    data_dir: Path = _f(Path("data"), "where SQLite and the signing secret live")
+    api_keys: Words = _f((), "`role:key` entries, roles `server` and `read`; none: open")
+    insecure: bool = _f(False, "serve a non-loopback address with no keys")
+    cors_origins: Words = _f((), "browser origins allowed besides the service's own pages")
+    public_url: str | None = _f(None, "base of `ws_url` in seat replies (else the request's)")
+    max_rooms: int = _f(256, "live rooms at most", ge=1)
+    max_rooms_per_key: int = _f(64, "live rooms per API key at most", ge=1)
+    max_spectators: int = _f(8, "spectators per room at most", ge=0)
+    max_body: int = _f(2 * 1024 * 1024, "request body limit, bytes", ge=1024)
+    seat_ttl: float = _f(15.0, "seconds a seat token stays valid", gt=0)
+    hello_timeout: float = _f(5.0, "seconds for a socket's hello", gt=0)
+    reconnect_grace: float = _f(30.0, "seconds a dropped player's seat is kept", ge=0)
+    reset_timeout: float = _f(20.0, "seconds before an unfinished reset resumes anyway", gt=0)
+    empty_room_ttl: float = _f(60.0, "seconds an empty room lives", gt=0)
+    pose_log_hz: float = _f(5.0, "poses a second per player in the event log", gt=0)
+    max_walk_speed: float = _f(3.0, "m/s beyond which a pose is implausible", gt=0)
+    max_turn_rate: float = _f(4 * math.pi, "rad/s beyond which a pose is implausible", gt=0)
+    reset_heading_tolerance: float = _f(
+        math.radians(20.0), "rad a `reset_done` pose may be off the reset heading", gt=0
+    )
+    max_frame: int = _f(16 * 1024, "WebSocket frame limit, bytes", ge=256)
+    max_messages_per_second: float = _f(240.0, "messages a second per player", gt=0)
+    outgoing_queue: int = _f(256, "frames queued per player before it counts as slow", ge=8)
+    ping_interval: float = _f(5.0, "seconds between WebSocket pings", gt=0)
+    ping_timeout: float = _f(10.0, "seconds of silence before a peer is dropped", gt=0)
+    tick_interval: float = _f(0.1, "seconds between room clock ticks", gt=0)
+    world_tick: float = _f(0.1, "longest sleep of the world loop (it wakes when due)", gt=0)
+    decision_workers: int = _f(2, "controller worker processes", ge=1)
+    decision_deadline: float = _f(0.15, "seconds before a reset falls back", gt=0)
+    decision_timeout: float = _f(10.0, "seconds before a decision is stopped", gt=0)
+    build_workers: int = _f(1, "table build worker processes", ge=1)
+    build_timeout: float = _f(900.0, "seconds before a table build is stopped", gt=0)
+    max_pending_builds: int = _f(4, "table builds running or waiting at most", ge=1)
+    max_build_cost: float = _f(2e9, "a layout's table build budget (cost units)", gt=0)
+    max_preview_cost: float = _f(5e7, "budget of a skeleton preview in validate", gt=0)
+    log_level: Literal["debug", "info", "warning", "error"] = _f("info", "service log level")
+    log_format: Literal["text", "json"] = _f("text", "service log lines")
+    commit_interval: float = _f(0.05, "seconds the event log gathers before a commit", gt=0)
+
+    @field_validator("api_keys", "cors_origins", mode="before")
+    @classmethod
+    def _comma_separated(cls, value: Any) -> Any:
+        if isinstance(value, str):
+            return tuple(part.strip() for part in value.split(",") if part.strip())
+        return value
 
     @classmethod
-    def from_env(cls, env: dict[str, str] | None = None, **overrides: Any) -> Settings:
-        env = dict(os.environ if env is None else env)
-        values: dict[str, Any] = {}
-        for f in fields(cls):
-            key = f"FAIRWALK_{f.name.upper()}"
-            if key in env:
-                values[f.name] = _convert(f.name, env[key])
-        values.update({k: v for k, v in overrides.items() if v is not None})
-        if "data_dir" in values:
-            values["data_dir"] = Path(values["data_dir"])
-        return replace(cls(), **values)
+    def from_env(cls, env: Mapping[str, str] | None = None, **overrides: Any) -> Settings:
+        """Settings from ``env`` (the process environment when None), then ``overrides``
+        (CLI flags; None means not given)."""
+        given = {k: v for k, v in overrides.items() if v is not None}
+        source = os.environ if env is None else env
+        values: dict[str, Any] = {
+            name: source[PREFIX + name.upper()]
+            for name in cls.model_fields
+            if PREFIX + name.upper() in source
+        }
+        # model_validate: exactly these values, no second look at os.environ.
+        return cls.model_validate({**values, **given})
 
 
-def _convert(name: str, raw: str) -> Any:
-    default = getattr(Settings(), name)
-    if name in ("cors_origins", "api_keys"):
-        return tuple(o.strip() for o in raw.split(",") if o.strip())
-    if name == "data_dir":
-        return Path(raw)
-    if isinstance(default, bool):
-        return raw.lower() in ("1", "true", "yes")
-    if isinstance(default, int):
-        return int(raw)
-    if isinstance(default, float):
-        return float(raw)
-    return raw or None
+def settings_table() -> str:
+    """The README's table: every setting, its variable, default and meaning."""
+    rows = ["| variable | default | what |", "|---|---|---|"]
+    for name, field in Settings.model_fields.items():
+        default = field.default
+        if default in ((), None):
+            shown = "none"
+        elif isinstance(default, float) and not default.is_integer():
+            shown = f"`{default:.4g}`"
+        else:
+            shown = f"`{default}`"
+        rows.append(f"| `{PREFIX}{name.upper()}` | {shown} | {field.description} |")
+    return "\n".join(rows)
