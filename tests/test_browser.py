@@ -221,3 +221,27 @@ def test_the_player_page_shows_the_other_players_in_the_shared_world(
         stop.set()
         thread.join(timeout=5)
     assert errors == []
+
+
+def test_the_api_docs_render_offline(browser: Browser, server: LiveServer) -> None:
+    """Swagger UI and ReDoc come from the package: no script, style or data request leaves
+    the machine (ReDoc's footer asks a CDN for its logo, an image it can do without)."""
+    page = browser.new_page()
+    outside: list[str] = []
+    local = (server.http, "data:", "blob:")
+    page.on(
+        "request",
+        lambda r: (
+            outside.append(r.url)
+            if not r.url.startswith(local) and r.resource_type != "image"
+            else None
+        ),
+    )
+    page.goto(f"{server.http}/docs")
+    page.wait_for_selector(".opblock-tag", timeout=10_000)  # Swagger UI drew the API
+    assert "rooms" in page.inner_text("body").lower()
+    page.goto(f"{server.http}/redoc")
+    page.wait_for_selector("h1", timeout=10_000)
+    assert "FairWalk" in page.inner_text("h1")
+    assert outside == []
+    page.close()

@@ -39,6 +39,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         # Refused on the announced length, or as a streamed body passes it.
         max_body_size=settings.max_body,
         description="Multi-user redirected walking for players in separate rooms.",
+        # Served from the package's own copies (routes_pages.docs), so /docs works offline.
+        docs_url=None,
+        redoc_url=None,
     )
     app.state.service = service
     app.state.api_keys = api_keys

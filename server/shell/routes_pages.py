@@ -6,7 +6,8 @@ from pathlib import Path
 from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, Depends, FastAPI
-from fastapi.responses import FileResponse, Response
+from fastapi.openapi.docs import get_redoc_html, get_swagger_ui_html
+from fastapi.responses import FileResponse, HTMLResponse, Response
 from fastapi.staticfiles import StaticFiles
 from prometheus_client import CONTENT_TYPE_LATEST
 
@@ -39,6 +40,34 @@ async def metrics(svc: ServiceDep, _: ReaderDep) -> Response:
 async def protocol_schema(side: Literal["client", "server"]) -> dict[str, Any]:
     """The JSON Schema of every WebSocket frame a client sends, or the server sends."""
     return client_schema() if side == "client" else server_schema()
+
+
+# Swagger UI and ReDoc ship inside the package (server/static/vendor, with their
+# licences): the API docs need no CDN, so they work on a machine with no internet.
+SWAGGER = "/static/vendor/swagger-ui-5.36.0"
+REDOC = "/static/vendor/redoc-2.5.4"
+
+
+@router.get("/docs", include_in_schema=False)
+async def swagger_ui() -> HTMLResponse:
+    return get_swagger_ui_html(
+        openapi_url="/openapi.json",
+        title="FairWalk API",
+        swagger_js_url=f"{SWAGGER}/swagger-ui-bundle.js",
+        swagger_css_url=f"{SWAGGER}/swagger-ui.css",
+        swagger_favicon_url="data:,",
+    )
+
+
+@router.get("/redoc", include_in_schema=False)
+async def redoc() -> HTMLResponse:
+    return get_redoc_html(
+        openapi_url="/openapi.json",
+        title="FairWalk API",
+        redoc_js_url=f"{REDOC}/redoc.standalone.js",
+        redoc_favicon_url="data:,",
+        with_google_fonts=False,
+    )
 
 
 @router.get("/", include_in_schema=False)
