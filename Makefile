@@ -25,9 +25,16 @@ $(TEST_STAMP): pyproject.toml $(VENV)/bin/python
 run: $(RUN_STAMP)
 	$(BIN)/fairwalk serve
 
-browser:
+browser: clients/web/node_modules/.installed
 	@command -v chromium >/dev/null 2>&1 || { $(SUDO) apt-get update -qq && \
 		$(SUDO) DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends chromium; }
+
+# IWER (Meta's WebXR emulation runtime) for the emulated-headset test, pinned by the lock.
+clients/web/node_modules/.installed: clients/web/package.json clients/web/package-lock.json
+	@command -v npm >/dev/null 2>&1 || { $(SUDO) apt-get update -qq && \
+		$(SUDO) DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends npm; }
+	npm ci --prefix clients/web --no-audit --no-fund --silent
+	touch $@
 
 test: $(TEST_STAMP) browser
 	$(BIN)/ruff check .

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+import math
 import os
 import shutil
 import threading
@@ -244,4 +245,65 @@ def test_the_api_docs_render_offline(browser: Browser, server: LiveServer) -> No
     page.wait_for_selector("h1", timeout=10_000)
     assert "FairWalk" in page.inner_text("h1")
     assert outside == []
+    page.close()
+
+
+IWER = Path(__file__).resolve().parent.parent / "clients/web/node_modules/iwer/build/iwer.min.js"
+# Before the page's scripts: IWER's emulated Quest 3 replaces Chromium's navigator.xr, and
+# the bounded-floor space gets a floor outline (IWER has none yet), a 4 m square.
+XR_SETUP = """
+const device = new IWER.XRDevice(IWER.metaQuest3);
+device.installRuntime({ forceInstall: true });
+device.position.set(0, 1.6, 0);
+window.xrDevice = device;
+const requestSpace = XRSession.prototype.requestReferenceSpace;
+XRSession.prototype.requestReferenceSpace = async function (type) {
+  const space = await requestSpace.call(this, type);
+  if (type === "bounded-floor") {
+    const corners = [[-2, -2], [2, -2], [2, 2], [-2, 2]];
+    space.boundsGeometry = corners.map(([x, z]) => new DOMPointReadOnly(x, 0, z, 1));
+  }
+  return space;
+};
+"""
+
+
+def face(page: Page, heading: float) -> None:
+    """Turn the emulated headset to FairWalk ``heading`` (yaw about +y of heading - pi/2)."""
+    half = (heading - math.pi / 2) / 2
+    page.evaluate(f"window.xrDevice.quaternion.set(0, {math.sin(half)}, 0, {math.cos(half)})")
+
+
+def test_the_webxr_path_with_an_emulated_headset(browser: Browser, server: LiveServer) -> None:
+    """IWER's emulated headset in real Chromium: the bounded floor becomes the player's
+    space, poses stream from XR frames, a wall brings a reset, turning finishes it."""
+    assert IWER.exists(), "clients/web/node_modules is missing: `make test` runs npm ci there"
+    base = server.http
+    room = http("POST", f"{base}/v1/rooms", {"max_players": 1})[1]["id"]
+    page = browser.new_page(viewport={"width": 1280, "height": 900})
+    errors: list[str] = []
+    page.on("pageerror", lambda e: errors.append(str(e)))
+    page.add_init_script(path=str(IWER))
+    page.add_init_script(XR_SETUP)
+    page.goto(f"{base}/play?room={room}&name=xr")
+    page.wait_for_selector("#enter-vr:not([hidden])", timeout=10_000)
+    face(page, 0.0)  # toward +x
+    page.click("#enter-vr")
+    page.wait_for_function("window.fairwalk.xr && window.fairwalk.frames > 10", timeout=10_000)
+    snap = http("GET", f"{base}/v1/rooms/{room}")[1]
+    space = http("GET", f"{base}/v1/spaces/{snap['players'][0]['space_id']}")[1]
+    assert space["area"] == 16.0  # the floor outline, uploaded as the player's space
+    x = 0.0
+    while not page.evaluate("window.fairwalk.resets") and x < 2.0:
+        x += 0.02  # 1 m/s toward the wall at x = 2
+        page.evaluate(f"window.xrDevice.position.set({x}, 1.6, 0)")
+        page.wait_for_timeout(20)
+    assert page.evaluate("window.fairwalk.resets") == 1, f"no reset by x = {x:.2f}"
+    target = page.evaluate("window.fairwalk.reset_heading")
+    for i in range(1, 21):  # turn to it over a second, as a person would
+        face(page, target * i / 20)
+        page.wait_for_timeout(50)
+    page.wait_for_function("window.fairwalk.resumes >= 1", timeout=10_000)
+    assert http("GET", f"{base}/v1/rooms/{room}")[1]["common_resets"] == 1
+    assert errors == [] and page.evaluate("window.fairwalk.errors") == []
     page.close()

@@ -145,8 +145,16 @@ $("enter-vr").onclick = async () => {
   const gl = glCanvas.getContext("webgl", { xrCompatible: true });
   session.updateRenderState({ baseLayer: new XRWebGLLayer(session, gl) });
   const floor = await session.requestReferenceSpace("bounded-floor");
-  const created = await api("POST", "/v1/spaces", { name: `${$("name").value} (WebXR)`, bounds_geometry: floor.boundsGeometry.map((p) => ({ x: p.x, z: p.z })) });
-  await join(created.id);
+  // The runtime's floor outline becomes the player's space; a runtime that has none (some
+  // emulators) falls back to the layout chosen on the page.
+  const bounds = floor.boundsGeometry || [];
+  let sid = null;
+  if (bounds.length >= 3) {
+    const created = await api("POST", "/v1/spaces", { name: `${$("name").value} (WebXR)`, bounds_geometry: bounds.map((p) => ({ x: p.x, z: p.z })) });
+    sid = created.id;
+  }
+  await join(sid);
+  state.xr = true;
   // Redirection as a rig offset: virtual = offset applied to the tracked pose. Each frame
   // the walked distance is scaled by g_t and the world turns by curvature x distance.
   let offset = { x: 0, y: 0, angle: 0 }, prev = null;
@@ -156,6 +164,7 @@ $("enter-vr").onclick = async () => {
     if (!pose) return;
     const p = pose.transform.position;
     const phys = { x: p.x, y: -p.z, heading: yaw(pose.transform.orientation) };
+    state.physical = phys; state.frames = (state.frames || 0) + 1;
     if (prev && !reset) {
       const dx = phys.x - prev.x, dy = phys.y - prev.y, dist = Math.hypot(dx, dy);
       offset.angle -= gains.curvature * dist;
