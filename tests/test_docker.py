@@ -65,6 +65,8 @@ def test_the_image_file_set_builds_and_serves(tmp_path: Path) -> None:
                 time.sleep(0.2)
         with urllib.request.urlopen(f"http://127.0.0.1:{port}/play", timeout=5) as r:
             assert b"FairWalk player" in r.read()  # the pages are in the wheel too
+        with urllib.request.urlopen(f"http://127.0.0.1:{port}/client/fairwalk.js", timeout=5) as r:
+            assert b"FairWalkClient" in r.read()  # and the client library they import
         probe_code = "import server, sys; print(server.__file__)"
         where = subprocess.run(
             [sys.executable, "-c", probe_code], env=env, cwd=run_dir, capture_output=True,

@@ -11,11 +11,13 @@ from fastapi.responses import FileResponse, HTMLResponse, Response
 from fastapi.staticfiles import StaticFiles
 from prometheus_client import CONTENT_TYPE_LATEST
 
+import clients
 from server.room.schema import client_schema, server_schema
 from server.shell.deps import ReaderDep, service
 from server.shell.service import Service
 
 STATIC = Path(__file__).parent.parent / "static"
+CLIENT_LIBRARY = Path(clients.__file__).parent / "web"
 router = APIRouter()
 ServiceDep = Annotated[Service, Depends(service)]
 
@@ -87,3 +89,5 @@ async def play() -> FileResponse:
 
 def mount_static(app: FastAPI) -> None:
     app.mount("/static", StaticFiles(directory=STATIC), name="static")
+    # The browser client library lives with the clients; the service serves it.
+    app.mount("/client", StaticFiles(directory=CLIENT_LIBRARY), name="client")

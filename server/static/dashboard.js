@@ -1,5 +1,5 @@
 import { COLOURS, boundsOf, drawAgent, drawCross, drawRoom, drawTrail, makeView } from "/static/draw.js";
-import { api } from "/static/protocol.js";
+import { api } from "/client/fairwalk.js";
 
 const params = new URLSearchParams(location.search);
 const roomRows = document.getElementById("room-rows");

@@ -1,5 +1,5 @@
 import { drawRoom, makeView } from "/static/draw.js";
-import { api } from "/static/protocol.js";
+import { api } from "/client/fairwalk.js";
 
 const canvas = document.getElementById("canvas");
 const ctx = canvas.getContext("2d");

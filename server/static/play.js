@@ -1,7 +1,7 @@
 // The browser client: desktop mode (keyboard, top-down view) and WebXR mode share the
-// protocol code in protocol.js. State for tests and tools is mirrored on window.fairwalk.
+// client library (clients/web/fairwalk.js). State for tests and tools is mirrored on window.fairwalk.
 import { COLOURS, boundsOf, drawAgent, drawRoom, drawTrail, makeView } from "/static/draw.js";
-import { Body, FairWalkClient, angleDiff, api } from "/static/protocol.js";
+import { Body, FairWalkClient, angleDiff, api } from "/client/fairwalk.js";
 
 const $ = (id) => document.getElementById(id);
 const params = new URLSearchParams(location.search);

@@ -1,5 +1,7 @@
-// FairWalk protocol v1 (docs/protocol.md) for browsers: seat over HTTP, then a WebSocket.
-// The desktop client and the WebXR client share this one implementation.
+// The FairWalk client library for browsers (protocol v1, docs/protocol.md): seat over
+// HTTP, then a WebSocket; gains, resets and the shared world. One ES module, no build step;
+// types in fairwalk.d.ts. The service serves it at /client/fairwalk.js; /play and the
+// dashboard use it.
 
 export const PROTOCOL = 1;
 
