@@ -149,7 +149,26 @@ def test_editor_rejects_a_bowtie_with_the_servers_message_and_saves_a_room(
     saved = page.get_attribute("#status", "data-space-id")
     status, body = http("GET", f"{server.http}/v1/spaces/{saved}")
     assert status == 200 and len(body["obstacles"]) == 1
+    # A WebXR floor outline, pasted as the runtime gives it, centred on the origin.
+    floor = {"bounds_geometry": [{"x": -2, "z": -1.5}, {"x": 2, "z": -1.5}, {"x": 2, "z": 1.5}]}
+    page.fill("#layout", json.dumps(floor))
+    page.click("#validate")
+    page.wait_for_function("document.getElementById('status').textContent.startsWith('Valid')")
+    x0, y0, x1, y1 = page.evaluate("window.editor.extent")
+    assert x0 <= -2 and y0 <= -1.5 and x1 >= 2 and y1 >= 1.5  # in view, not clipped
     assert errors == []
+
+
+def test_joining_a_room_that_does_not_exist_shows_the_error(
+    browser: Browser, server: LiveServer
+) -> None:
+    page, errors = open_page(browser, f"{server.http}/play?room=rm_nowhere&name=web")
+    page.click("#join")
+    page.wait_for_function("document.getElementById('error').textContent.length > 0")
+    assert "rm_nowhere" in page.inner_text("#error")
+    page.wait_for_timeout(200)
+    # Shown on the page, no uncaught rejection; the browser itself logs the 404.
+    assert [e for e in errors if "Failed to load resource" not in e] == []
 
 
 def test_desktop_client_walks_into_a_wall_turns_and_resumes(

@@ -42,6 +42,7 @@ function heat(t) {
 }
 
 export function drawRoom(ctx, view, space, { buffer = 0.4, skeleton = null, score = null, delta = 0.5 } = {}) {
+  let legendTop = null;
   ctx.save();
   roomPath(ctx, view, space);
   ctx.fillStyle = "#eef2f7";
@@ -55,6 +56,7 @@ export function drawRoom(ctx, view, space, { buffer = 0.4, skeleton = null, scor
       ctx.fillStyle = heat(values[i] / top);
       ctx.fillRect(view.x(x) - side / 2, view.y(y) - side / 2, side, side);
     });
+    legendTop = top;
   }
   // The reset buffer: a band along every wall and obstacle, inside the room.
   roomPath(ctx, view, space);
@@ -68,6 +70,18 @@ export function drawRoom(ctx, view, space, { buffer = 0.4, skeleton = null, scor
   }
   roomPath(ctx, view, space);
   ctx.lineWidth = 2; ctx.strokeStyle = "#274b7a"; ctx.stroke();
+  if (legendTop !== null) drawLegend(ctx, score, legendTop);
+}
+
+// What the heat colours mean: a bar from 0 to the largest value shown (seconds of walk).
+function drawLegend(ctx, score, top) {
+  const x = 10, y = ctx.canvas.height - 26, w = 120, h = 8;
+  for (let i = 0; i < w; i++) { ctx.fillStyle = heat(i / (w - 1)); ctx.fillRect(x + i, y, 1, h); }
+  ctx.strokeStyle = "#274b7a"; ctx.lineWidth = 1; ctx.strokeRect(x, y, w, h);
+  ctx.fillStyle = "#274b7a"; ctx.font = "11px sans-serif";
+  ctx.fillText("0", x, y + h + 12);
+  ctx.fillText(`${top.toFixed(1)} s`, x + w - 24, y + h + 12);
+  ctx.fillText(`${score} (walk time before a reset)`, x, y - 4);
 }
 
 export function drawAgent(ctx, view, x, y, heading, colour = "#c0392b", label = "") {

@@ -6,7 +6,17 @@ const ctx = canvas.getContext("2d");
 const text = document.getElementById("layout");
 const errorBox = document.getElementById("error");
 const statusBox = document.getElementById("status");
-const EXTENT = [0, 0, 10, 10];
+// The drawn area: the layout's bounds with a margin, at least 10 m across, so a room
+// anywhere (centred on the origin, as WebXR and Unity give them) is in view.
+function extent() {
+  const pts = layout.boundary.length ? layout.boundary : [[0, 0], [10, 10]];
+  const xs = pts.map((p) => p[0]), ys = pts.map((p) => p[1]);
+  const cx = (Math.min(...xs) + Math.max(...xs)) / 2, cy = (Math.min(...ys) + Math.max(...ys)) / 2;
+  const side = Math.max(10, Math.max(...xs) - Math.min(...xs) + 2, Math.max(...ys) - Math.min(...ys) + 2);
+  const half = Math.ceil(side / 2);
+  return [Math.floor(cx) - half, Math.floor(cy) - half, Math.floor(cx) + half, Math.floor(cy) + half];
+}
+const state = (window.editor = { extent: null });
 let layout = { boundary: [[0, 0], [6, 0], [6, 4], [0, 4]], obstacles: [] };
 let preview = null;
 
@@ -15,7 +25,12 @@ function syncText() { text.value = JSON.stringify(layout, null, 1); }
 function readText() {
   try {
     const parsed = JSON.parse(text.value);
-    layout = { boundary: parsed.boundary || [], obstacles: parsed.obstacles || [] };
+    // A pasted WebXR (or Unity) floor outline, {x, z} points, in FairWalk's frame.
+    const floor = parsed.bounds_geometry
+      ? parsed.bounds_geometry.map((p) => [p.x, parsed.frame === "unity" ? p.z : -p.z])
+      : null;
+    layout = { boundary: floor || parsed.boundary || [], obstacles: parsed.obstacles || [] };
+    if (parsed.name && !document.getElementById("name").value) document.getElementById("name").value = parsed.name;
     return true;
   } catch (err) {
     errorBox.textContent = `The layout is not valid JSON: ${err.message}`;
@@ -25,12 +40,12 @@ function readText() {
 
 function draw() {
   ctx.clearRect(0, 0, canvas.width, canvas.height);
-  const view = makeView(canvas, EXTENT, 0.3);
+  const box = (state.extent = extent());
+  const view = makeView(canvas, box, 0.3);
+  const [x0, y0, x1, y1] = box;
   ctx.strokeStyle = "#e1e6ec"; ctx.lineWidth = 1;
-  for (let m = 0; m <= 10; m++) {
-    ctx.beginPath(); ctx.moveTo(view.x(m), view.y(0)); ctx.lineTo(view.x(m), view.y(10)); ctx.stroke();
-    ctx.beginPath(); ctx.moveTo(view.x(0), view.y(m)); ctx.lineTo(view.x(10), view.y(m)); ctx.stroke();
-  }
+  for (let m = x0; m <= x1; m++) { ctx.beginPath(); ctx.moveTo(view.x(m), view.y(y0)); ctx.lineTo(view.x(m), view.y(y1)); ctx.stroke(); }
+  for (let m = y0; m <= y1; m++) { ctx.beginPath(); ctx.moveTo(view.x(x0), view.y(m)); ctx.lineTo(view.x(x1), view.y(m)); ctx.stroke(); }
   if (layout.boundary.length >= 2) {
     const shown = preview ? { boundary: preview.boundary, obstacles: preview.obstacles } : layout;
     drawRoom(ctx, view, shown, { skeleton: preview && preview.skeleton, score: document.getElementById("heat").value });
@@ -40,7 +55,7 @@ function draw() {
 
 canvas.addEventListener("click", (ev) => {
   const rect = canvas.getBoundingClientRect();
-  const view = makeView(canvas, EXTENT, 0.3);
+  const view = makeView(canvas, state.extent || extent(), 0.3);
   const [x, y] = view.toWorld(ev.clientX - rect.left, ev.clientY - rect.top).map((v) => Math.round(v * 10) / 10);
   const mode = document.querySelector("input[name=mode]:checked").value;
   if (mode === "boundary") layout.boundary.push([x, y]);
@@ -65,7 +80,11 @@ document.getElementById("validate").onclick = async () => {
   if (!readText()) return;
   const res = await api("POST", "/v1/spaces/validate", body());
   if (!res.valid) { errorBox.textContent = res.error; preview = null; }
-  else { preview = res; statusBox.textContent = `Valid: ${res.area.toFixed(2)} m² walkable, ${res.skeleton.positions.length} skeleton cells.`; }
+  else {
+    preview = res;
+    const cells = res.skeleton ? `${res.skeleton.positions.length} skeleton cells` : "too large to preview the skeleton";
+    statusBox.textContent = `Valid: ${res.area.toFixed(2)} m² walkable, ${cells}.`;
+  }
   draw();
 };
 

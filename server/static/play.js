@@ -54,7 +54,10 @@ async function join(xrSpaceId = null) {
   }
 }
 
-$("join").onclick = async () => { await join(); desktopLoop(); };
+$("join").onclick = async () => {
+  try { await join(); } catch { return; } // join() has shown the error on the page
+  desktopLoop();
+};
 
 function drawArrow(heading) {
   const c = $("arrow"), ctx = c.getContext("2d");
