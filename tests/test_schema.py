@@ -58,3 +58,18 @@ def validate_server_frames(frames: list[str]) -> set[str]:
         assert not errors, (frame["type"], errors[0].message)
         seen.add(frame["type"])
     return seen
+
+
+def test_openapi_names_the_response_types(tmp_path: Path) -> None:
+    with live_server(tmp_path) as server:
+        api = http("GET", f"{server.http}/openapi.json")[1]
+
+    def response(path: str, method: str, status: str) -> str:
+        content = api["paths"][path][method]["responses"][status]["content"]
+        return json.dumps(content["application/json"]["schema"])
+
+    assert "RoomSummary" in response("/v1/rooms", "get", "200")
+    assert "SeatOut" in response("/v1/rooms/{room_id}/seats", "post", "201")
+    assert "Health" in response("/healthz", "get", "200")
+    seat = api["components"]["schemas"]["SeatOut"]["properties"]
+    assert seat["ws_url"]["examples"] and seat["expires_in"]["description"]

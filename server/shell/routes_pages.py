@@ -10,6 +10,7 @@ from fastapi.openapi.docs import get_redoc_html, get_swagger_ui_html
 from fastapi.responses import FileResponse, HTMLResponse, Response
 from fastapi.staticfiles import StaticFiles
 from prometheus_client import CONTENT_TYPE_LATEST
+from pydantic import BaseModel, Field
 
 import clients
 from server.room.schema import client_schema, server_schema
@@ -22,13 +23,15 @@ router = APIRouter()
 ServiceDep = Annotated[Service, Depends(service)]
 
 
+class Health(BaseModel):
+    status: Literal["ok"] = "ok"
+    rooms: int = Field(description="live rooms")
+    interrupted_at_start: int = Field(description="rooms a previous run left unfinished")
+
+
 @router.get("/healthz")
-async def healthz(svc: ServiceDep) -> dict[str, Any]:
-    return {
-        "status": "ok",
-        "rooms": len(svc.rooms),
-        "interrupted_at_start": svc.interrupted_at_start,
-    }
+async def healthz(svc: ServiceDep) -> Health:
+    return Health(rooms=len(svc.rooms), interrupted_at_start=svc.interrupted_at_start)
 
 
 @router.get("/metrics")

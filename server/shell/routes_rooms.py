@@ -68,6 +68,25 @@ class SeatIn(BaseModel):
     speed: Annotated[float, Field(ge=0.2, le=3.0)] | None = None
 
 
+class RoomSummary(BaseModel):
+    """A room in the list: live rooms with their counts, ended ones as stored."""
+
+    id: str = Field(examples=["rm_3f2a9c1d0b7e"])
+    method: str = Field(examples=["bottleneck"])
+    state: Literal["live", "closed", "interrupted"]
+    player_count: int = Field(examples=[3])
+    common_resets: int | None = Field(examples=[12], description="null for ended rooms")
+
+
+class SeatOut(BaseModel):
+    """A reserved seat: what the game's backend hands the headset."""
+
+    player_id: str = Field(examples=["pl_8c1e0a5b2d94"])
+    seat_token: str = Field(description="signed, single use, for this room and player")
+    ws_url: str = Field(examples=["ws://127.0.0.1:8000/v1/rooms/rm_3f2a9c1d0b7e/ws"])
+    expires_in: float = Field(examples=[15.0], description="seconds the token stays valid")
+
+
 @router.post("", status_code=201)
 async def create_room(body: RoomIn, svc: ServiceDep, caller: WriterDep) -> dict[str, Any]:
     try:
@@ -103,25 +122,21 @@ async def list_rooms(
     state: Literal["live", "closed", "interrupted"] | None = None,
     limit: Annotated[int, Query(ge=1, le=500)] = 100,
     offset: Annotated[int, Query(ge=0, le=10**9)] = 0,
-) -> list[dict[str, Any]]:
+) -> list[RoomSummary]:
     """Rooms oldest first, ``limit`` from ``offset``, optionally in one ``state``."""
     stored = await asyncio.to_thread(svc.store.rooms, state, limit, offset)
     out = []
     for row in stored:
         live = svc.rooms.get(row["id"])
-        if live is not None:
-            snap = live.room.snapshot()
-            out.append({**snap, "players": len(snap["players"])})
-        else:
-            out.append(
-                {
-                    "id": row["id"],
-                    "method": row["method"],
-                    "state": row["state"],
-                    "players": 0,
-                    "common_resets": None,
-                }
+        out.append(
+            RoomSummary(
+                id=row["id"],
+                method=row["method"],
+                state="live" if live is not None else row["state"],
+                player_count=len(live.room.players) if live is not None else 0,
+                common_resets=live.room.common_resets if live is not None else None,
             )
+        )
     return out
 
 
@@ -140,7 +155,7 @@ async def get_room(room_id: str, svc: ServiceDep, _: ReaderDep) -> dict[str, Any
 @router.post("/{room_id}/seats", status_code=201)
 async def reserve_seat(
     room_id: str, body: SeatIn, request: Request, svc: ServiceDep, _: WriterDep
-) -> dict[str, Any]:
+) -> SeatOut:
     live = svc.rooms.get(room_id)
     if live is None:
         raise HTTPException(404, f"no live room {room_id}")
@@ -171,12 +186,12 @@ async def reserve_seat(
     token = svc.signer.issue(room_id, player_id, now + settings.seat_ttl)
     base = settings.public_url or str(request.base_url)
     ws_base = base.replace("https://", "wss://").replace("http://", "ws://").rstrip("/")
-    return {
-        "player_id": player_id,
-        "seat_token": token,
-        "ws_url": f"{ws_base}/v1/rooms/{room_id}/ws",
-        "expires_in": settings.seat_ttl,
-    }
+    return SeatOut(
+        player_id=player_id,
+        seat_token=token,
+        ws_url=f"{ws_base}/v1/rooms/{room_id}/ws",
+        expires_in=settings.seat_ttl,
+    )
 
 
 @router.delete("/{room_id}", status_code=204)

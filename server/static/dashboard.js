@@ -13,7 +13,7 @@ async function refreshRooms() {
     roomRows.replaceChildren(...rooms.slice().reverse().map((r) => {
       const tr = document.createElement("tr");
       tr.dataset.roomId = r.id;
-      for (const v of [r.id, r.method, r.players, r.common_resets ?? "-", r.state]) {
+      for (const v of [r.id, r.method, r.player_count, r.common_resets ?? "-", r.state]) {
         const td = document.createElement("td"); td.textContent = v; tr.append(td);
       }
       tr.children[3].className = "resets";
