@@ -76,6 +76,7 @@ class Walker:
             done = abs(left) < math.radians(2) and not self.reported
         else:
             x, y = x + SPEED * dt * math.cos(h), y + SPEED * dt * math.sin(h)
+        h = math.remainder(h, 2 * math.pi)
         self.pose = [x, y, h]
         self.seq += 1
         pose = {"x": x, "y": y, "heading": h}

@@ -342,3 +342,13 @@ def test_metrics_parse_as_prometheus_text_and_time_the_resets(srv: LiveServer) -
         assert families["fairwalk_decision_seconds"].type == "histogram"
 
     run(scenario, 30)
+
+
+def test_a_heading_in_degrees_is_refused_by_name(srv: LiveServer) -> None:
+    async def scenario() -> None:
+        _, (a, _b, _c) = await join_three(srv)
+        await a.pose(1.0, 1.0, 270.0, 0.0, 0.0)
+        err = await a.expect("error")
+        assert err["code"] == "invalid_message" and "radians" in err["message"]
+
+    run(scenario, 20)

@@ -289,6 +289,7 @@ class Bot:
             ):
                 self.target = None
         (px, py, ph), (vx, vy, vh) = w.physical, w.virtual
+        ph, vh = math.remainder(ph, 2 * math.pi), math.remainder(vh, 2 * math.pi)
         self._seq += 1
         await ws.send(
             json.dumps(

@@ -144,8 +144,9 @@ export class Body {
     }
   }
   turn(angle) { this.ph += angle; this.vh += angle; }
-  physical() { return { x: this.px, y: this.py, heading: this.ph }; }
-  virtual() { return { x: this.vx, y: this.vy, heading: this.vh }; }
+  // Headings go out wrapped to [-pi, pi] (the server takes radians within a turn).
+  physical() { return { x: this.px, y: this.py, heading: angleDiff(this.ph, 0) }; }
+  virtual() { return { x: this.vx, y: this.vy, heading: angleDiff(this.vh, 0) }; }
 }
 
 export function angleDiff(a, b) {

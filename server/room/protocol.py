@@ -7,10 +7,19 @@ Client messages are parsed by one pydantic ``TypeAdapter`` over a union discrimi
 
 from __future__ import annotations
 
+import math
 from typing import Annotated, Any, Literal
 
 import orjson
-from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError, field_validator
+from pydantic import (
+    AfterValidator,
+    BaseModel,
+    ConfigDict,
+    Field,
+    TypeAdapter,
+    ValidationError,
+    field_validator,
+)
 from pydantic_core import PydanticCustomError
 
 from rdw_core.space import MAX_COORD
@@ -20,7 +29,24 @@ PROTOCOL_VERSION = 1
 
 # Rooms lie within MAX_COORD metres of their origin; anything past that is a client bug.
 _COORD = Annotated[float, Field(ge=-MAX_COORD, le=MAX_COORD)]
-_ANGLE = Annotated[float, Field(ge=-1e3, le=1e3)]
+
+
+def _radians(value: float) -> float:
+    # Headings are radians; wrapped ones lie in [-pi, pi], Unity's pi/2 - yaw in
+    # [-3pi/2, pi/2]. Anything past a full turn either way is a unit mistake (degrees).
+    if not -TAU <= value <= TAU:
+        raise PydanticCustomError(
+            "heading_range",
+            "heading {value} is outside [-2pi, 2pi]: headings are radians (degrees?)",
+            {"value": value},
+        )
+    return value
+
+
+TAU = 2 * math.pi
+_ANGLE = Annotated[
+    float, AfterValidator(_radians), Field(json_schema_extra={"minimum": -TAU, "maximum": TAU})
+]
 _TIME = Annotated[float, Field(ge=-1e12, le=1e12)]
 
 
