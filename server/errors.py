@@ -53,6 +53,7 @@ class CloseCode(enum.IntEnum):
     GOING_AWAY = 1001  # server shutdown
     POLICY = 1008
     TOO_BIG = 1009
+    INTERNAL_ERROR = 1011
     PROTOCOL_ERROR = 4002
     AUTH_FAILED = 4003
     HELLO_TIMEOUT = 4004

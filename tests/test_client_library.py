@@ -47,3 +47,10 @@ def test_the_service_serves_the_module(tmp_path: Path) -> None:
     with live_server(tmp_path) as server:
         status, text = http("GET", f"{server.http}/client/fairwalk.js")
         assert status == 200 and "export class FairWalkClient" in text
+
+
+def test_reconnects_replace_the_old_socket_and_a_failed_one_rejects() -> None:
+    done = subprocess.run(
+        ["node", "reconnect.test.mjs"], cwd=WEB, capture_output=True, text=True, timeout=60
+    )
+    assert done.returncode == 0 and done.stdout.strip() == "ok", done.stderr

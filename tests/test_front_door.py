@@ -103,3 +103,11 @@ def test_a_bad_setting_stops_serve_with_one_line_naming_it() -> None:
         "fairwalk serve: FAIRWALK_PORT: Input should be a valid integer, unable to parse "
         "string as an integer"
     ]
+
+
+def test_empty_variables_count_as_unset() -> None:
+    from server.shell.settings import Settings
+
+    s = Settings.from_env({"FAIRWALK_INSECURE": "", "FAIRWALK_DATA_DIR": "", "FAIRWALK_PORT": ""})
+    assert s.insecure is False and s.data_dir == Path("data") and s.port == 8000
+    assert Settings.from_env({"FAIRWALK_INSECURE": "false"}).insecure is False

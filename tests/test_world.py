@@ -212,3 +212,22 @@ def test_the_relays_fast_encoding_equals_the_world_model() -> None:
             players=[world.entry(p) for pid, p in state.players.items() if pid != viewer],
         )
         assert json.loads(send.message.text) == reference.model_dump(mode="json")
+
+
+def test_nesting_too_deep_is_refused_before_it_can_break_the_log() -> None:
+    from server.errors import ProtocolError
+    from server.room.protocol import parse_client_message
+
+    deep: Any = 1
+    for _ in range(200):
+        deep = [deep]
+    for frame in (
+        {"type": "event", "name": "deep", "data": deep},
+        {"type": "set_props", "props": {"deep": deep}},
+    ):
+        try:
+            parse_client_message(json.dumps(frame))
+        except ProtocolError as exc:
+            assert "nests deeper than 32" in exc.message
+        else:
+            raise AssertionError("accepted")

@@ -44,20 +44,23 @@ export class FairWalkClient {
   }
 
   connect(url, credentials) {
+    this.close(); // a reconnect replaces the old socket, its handlers and its ping timer
     return new Promise((resolve, reject) => {
       const ws = new WebSocket(url);
+      let welcomed = false; // this connection's, not an earlier one's
       this.ws = ws;
       ws.onopen = () => ws.send(JSON.stringify({ type: "hello", protocol: PROTOCOL, ...credentials }));
       ws.onmessage = (ev) => {
         const msg = JSON.parse(ev.data);
         if (msg.type === "welcome") {
+          welcomed = true;
           this.welcome = msg; this.props = msg.props;
           this.world.add(msg.server_time, msg.world);
           resolve(msg);
         }
         if (msg.type === "world") this.world.add(msg.server_time, msg.players);
         if (msg.type === "props") this.props = { version: msg.version, values: msg.values };
-        else if (msg.type === "error" && !this.welcome) reject(new Error(`${msg.code}: ${msg.message}`));
+        if (msg.type === "error" && !welcomed) reject(new Error(`${msg.code}: ${msg.message}`));
         if (msg.type === "pong") {
           const rtt = performance.now() / 1000 - msg.t;
           this.rtt = 0.8 * this.rtt + 0.2 * rtt;
@@ -65,7 +68,11 @@ export class FairWalkClient {
         }
         this.emit(msg);
       };
-      ws.onclose = (ev) => { this.emit({ type: "closed", code: ev.code }); if (!this.welcome) reject(new Error(`closed ${ev.code}`)); };
+      ws.onclose = (ev) => {
+        clearInterval(this.pinger);
+        this.emit({ type: "closed", code: ev.code });
+        if (!welcomed) reject(new Error(`closed ${ev.code}`));
+      };
       this.pinger = setInterval(() => this.send({ type: "ping", t: performance.now() / 1000, rtt: this.rtt }), 1000);
     });
   }
@@ -88,7 +95,14 @@ export class FairWalkClient {
   // The other players now, interpolated between world snapshots (server clock).
   others() { return this.world.at(Date.now() / 1000 + this.clockOffset); }
 
-  close() { clearInterval(this.pinger); if (this.ws) this.ws.close(); }
+  close() {
+    clearInterval(this.pinger);
+    if (this.ws) {
+      this.ws.onmessage = this.ws.onclose = null; // nothing from the old socket after this
+      this.ws.close();
+      this.ws = null;
+    }
+  }
 }
 
 // The other players as world snapshots show them, drawn a little in the past (DELAY s) so

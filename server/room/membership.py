@@ -88,6 +88,7 @@ def _attach(room: RoomState, player: Player, now: float, *, rejoin: bool) -> lis
             player.reset_done = True  # seated after the reset began: nothing to turn for
     player.lifecycle = Lifecycle.CONNECTED
     player.dropped_at = None
+    room.last_synced = ()  # the next world frame goes out whatever the sequence numbers
     if rejoin:
         # The headset may have moved while away, and a new connection counts its poses
         # afresh: the first pose starts a new track.

@@ -15,7 +15,8 @@ from server.errors import ErrorCode
 
 
 class _Out(BaseModel):
-    model_config = ConfigDict(frozen=True)
+    # Fields with defaults are always sent: the published schema says they are required.
+    model_config = ConfigDict(frozen=True, json_schema_serialization_defaults_required=True)
 
 
 class XY(_Out):

@@ -152,7 +152,26 @@ class SetProps(_Msg):
         return props
 
 
+MAX_DEPTH = 32  # nesting of event data and props (the log encodes them a level deeper)
+
+
+def _depth(value: Any, limit: int) -> int:
+    """How deep ``value`` nests, counting at most to ``limit + 1`` (no recursion)."""
+    deepest, stack = 0, [(value, 1)]
+    while stack:
+        item, depth = stack.pop()
+        if isinstance(item, dict | list):
+            deepest = max(deepest, depth)
+            if depth > limit:
+                return depth
+            children = item.values() if isinstance(item, dict) else item
+            stack.extend((child, depth + 1) for child in children)
+    return deepest
+
+
 def _bounded(value: Any, limit: int, what: str, code: ErrorCode) -> None:
+    if _depth(value, MAX_DEPTH) > MAX_DEPTH:
+        raise ValueError(f"{what} nests deeper than {MAX_DEPTH} levels")
     try:
         size = len(orjson.dumps(value))
     except TypeError as exc:  # nesting too deep, or a number JSON cannot hold

@@ -183,7 +183,7 @@ class RoomState:
     props: dict[str, Any] = field(default_factory=dict)
     props_version: int = 0
     next_sync: float = -math.inf
-    last_synced: tuple[tuple[str, int, bool], ...] = ()
+    last_synced: tuple[tuple[str, int, bool, Phase], ...] = ()
     # The latest common resets, for spectators: id, cause, start, end, who was missing.
     timeline: list[dict[str, Any]] = field(default_factory=list)
 

@@ -96,7 +96,7 @@ def sync(room: RoomState, now: float) -> list[Effect]:
         return []
     room.next_sync = max(room.next_sync + 1.0 / room.config.sync_hz, now)
     visible = [p for p in room.players.values() if p.seated and p.motion.has_pose]
-    shown = tuple((p.player_id, p.motion.seq, p.connected) for p in visible)
+    shown = tuple((p.player_id, p.motion.seq, p.connected, p.phase) for p in visible)
     if shown == room.last_synced:
         return []
     room.last_synced = shown
@@ -125,8 +125,11 @@ def on_event(room: RoomState, player: Player, event: Event, now: float) -> list[
         )
     player.event_tokens -= 1
     if event.to is not None:
-        if event.to == player.player_id or event.to not in room.players:
-            raise ProtocolError(ErrorCode.UNKNOWN_PLAYER, f"no other player {event.to!r} here")
+        addressee = room.players.get(event.to)
+        if event.to == player.player_id or addressee is None or not addressee.connected:
+            raise ProtocolError(
+                ErrorCode.UNKNOWN_PLAYER, f"no other connected player {event.to!r} here"
+            )
         to: tuple[str, ...] = (event.to,)
     else:
         to = room.others(player.player_id)

@@ -380,9 +380,12 @@ class Service:
         if eff.kind in logs.LOGGED_KINDS:
             logs.event(live.room.room_id, eff.kind, eff.player_id, eff.data)
         live.event_seq += 1
-        self.store.append_events(
-            [(live.room.room_id, live.event_seq, now, eff.kind, eff.player_id, eff.data)]
-        )
+        try:
+            self.store.append_events(
+                [(live.room.room_id, live.event_seq, now, eff.kind, eff.player_id, eff.data)]
+            )
+        except TypeError:  # not encodable (the protocol's limits should make this never)
+            log.exception("room %s: event %s not logged", live.room.room_id, eff.kind)
 
     def _drop_slow(self, live: LiveRoom, conn: Connection) -> None:
         self.metrics.dropped_slow.inc()

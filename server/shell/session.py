@@ -111,6 +111,10 @@ async def _stream_snapshots(
             await asyncio.sleep(interval)
     except (WebSocketDisconnect, RuntimeError, TimeoutError, OSError):
         return
+    except TypeError:  # a snapshot that would not encode: end this stream, not the room
+        log.exception("room %s: snapshot not encodable", room_id)
+        with contextlib.suppress(Exception):
+            await websocket.close(CloseCode.INTERNAL_ERROR)
 
 
 async def _discard_frames(websocket: WebSocket) -> None:

@@ -81,10 +81,11 @@ class Settings(BaseSettings):
         (CLI flags; None means not given)."""
         given = {k: v for k, v in overrides.items() if v is not None}
         source = os.environ if env is None else env
+        # An empty variable means unset (compose passes ${X:-} through as ""), not "".
         values: dict[str, Any] = {
             name: source[PREFIX + name.upper()]
             for name in cls.model_fields
-            if PREFIX + name.upper() in source
+            if source.get(PREFIX + name.upper(), "") != ""
         }
         # model_validate: exactly these values, no second look at os.environ.
         return cls.model_validate({**values, **given})
