@@ -12,7 +12,7 @@ import asyncio
 import contextlib
 import secrets
 import time
-from typing import Annotated, Any, Literal
+from typing import Annotated, Literal
 
 from fastapi import APIRouter, HTTPException, Response
 from pydantic import BaseModel, ConfigDict, Field, model_validator
@@ -79,12 +79,60 @@ def build_space(layout: LayoutIn, params: ControllerParams) -> PhysicalSpace:
     return PhysicalSpace(layout.outline(), layout.obstacles, name=layout.name, buffer=params.buffer)
 
 
-def skeleton_view(table: SkeletonTable) -> dict[str, Any]:
-    return {
-        "positions": table.positions.tolist(),
-        "escapability": finite(table.escapability.tolist()),
-        "safety": finite(table.safety.tolist()),
-    }
+class TableInfo(BaseModel):
+    cells: int = Field(examples=[96], description="skeleton cells (delta-grid positions)")
+    orientations: int = Field(examples=[30])
+    build_ms: float = Field(examples=[15.2])
+
+
+class SpaceOut(BaseModel):
+    """A stored space."""
+
+    id: str = Field(examples=["sp_1c9e3b0a7d42"])
+    name: str = Field(examples=["living room"])
+    area: float = Field(examples=[12.0], description="walkable area, m^2")
+    vertices: int
+    obstacle_count: int
+    table: TableInfo
+    created: Annotated[float | None, Field(description="seconds since the epoch (in lists)")] = None
+
+
+class SkeletonView(BaseModel):
+    """Per skeleton cell: position and scores (seconds of walk; null where unbounded)."""
+
+    positions: list[tuple[float, float]]
+    escapability: list[float | None]
+    safety: list[float | None]
+
+
+class SpaceDetail(SpaceOut):
+    boundary: list[tuple[float, float]]
+    obstacles: list[list[tuple[float, float]]]
+    skeleton: Annotated[SkeletonView | None, Field(description="absent if it cannot be built")] = (
+        None
+    )
+
+
+class Validation(BaseModel):
+    valid: bool
+    error: Annotated[str | None, Field(examples=["boundary is self-intersecting"])] = None
+    area: float | None = None
+    build_cost: Annotated[float | None, Field(description="the table's estimated build cost")] = (
+        None
+    )
+    boundary: list[tuple[float, float]] | None = None
+    obstacles: list[list[tuple[float, float]]] | None = None
+    skeleton: Annotated[SkeletonView | None, Field(description="when cheap enough to preview")] = (
+        None
+    )
+
+
+def skeleton_view(table: SkeletonTable) -> SkeletonView:
+    return SkeletonView(
+        positions=table.positions.tolist(),
+        escapability=finite(table.escapability.tolist()),
+        safety=finite(table.safety.tolist()),
+    )
 
 
 async def _space(layout: LayoutIn, params: ControllerParams) -> PhysicalSpace:
@@ -101,7 +149,7 @@ def refused(exc: BuildRefusedError) -> HTTPException:
 
 
 @router.post("", status_code=201)
-async def create_space(layout: LayoutIn, svc: ServiceDep, _: WriterDep) -> dict[str, Any]:
+async def create_space(layout: LayoutIn, svc: ServiceDep, _: WriterDep) -> SpaceOut:
     params = ControllerParams()
     space = await _space(layout, params)
     t0 = time.perf_counter()
@@ -126,49 +174,51 @@ async def create_space(layout: LayoutIn, svc: ServiceDep, _: WriterDep) -> dict[
         space_id, space.name, space.to_dict(), table.to_bytes(), table.key, info, time.time()
     )
     await asyncio.wrap_future(stored)
-    return {"id": space_id, "name": space.name, **info}
+    return SpaceOut.model_validate({"id": space_id, "name": space.name, **info})
 
 
 @router.post("/validate")
-async def validate_space(layout: LayoutIn, svc: ServiceDep, _: WriterDep) -> dict[str, Any]:
+async def validate_space(layout: LayoutIn, svc: ServiceDep, _: WriterDep) -> Validation:
     """Check a layout and its build cost; preview its skeleton when that is cheap."""
     params = ControllerParams()
     try:
         space = await asyncio.to_thread(build_space, layout, params)
         cost = svc.check_cost(space, params, svc.settings.max_build_cost)
     except (RdwError, RoomError) as exc:
-        return {"valid": False, "error": str(exc)}
-    out: dict[str, Any] = {
-        "valid": True,
-        "area": space.area,
-        "build_cost": cost,
-        "boundary": space.boundary.tolist(),
-        "obstacles": [o.tolist() for o in space.obstacles],
-        "skeleton": None,
-    }
+        return Validation(valid=False, error=str(exc))
+    out = Validation(
+        valid=True,
+        area=space.area,
+        build_cost=cost,
+        boundary=space.boundary.tolist(),
+        obstacles=[o.tolist() for o in space.obstacles],
+    )
     if cost <= svc.settings.max_preview_cost:
         try:
             table = await svc.build_table(space, params, budget=svc.settings.max_preview_cost)
         except BuildRefusedError as exc:
             raise refused(exc) from None
-        out["skeleton"] = skeleton_view(table)
+        out.skeleton = skeleton_view(table)
     return out
 
 
 @router.get("")
-async def list_spaces(svc: ServiceDep, _: ReaderDep) -> list[dict[str, Any]]:
-    return await asyncio.to_thread(svc.store.spaces)
+async def list_spaces(svc: ServiceDep, _: ReaderDep) -> list[SpaceOut]:
+    rows = await asyncio.to_thread(svc.store.spaces)
+    return [SpaceOut.model_validate(row) for row in rows]
 
 
 @router.get("/{space_id}")
-async def get_space(space_id: str, svc: ServiceDep, _: ReaderDep) -> dict[str, Any]:
+async def get_space(space_id: str, svc: ServiceDep, _: ReaderDep) -> SpaceDetail:
     row = await asyncio.to_thread(svc.store.space, space_id)
     if row is None:
         raise HTTPException(404, f"no space {space_id}")
-    out = {"id": row["id"], "name": row["name"], **row["layout"], **row["info"]}
+    out = SpaceDetail.model_validate(
+        {"id": row["id"], "name": row["name"], **row["layout"], **row["info"]}
+    )
     # Deleted meanwhile, or too costly to rebuild (an older format): the layout alone.
     with contextlib.suppress(RoomError, RdwError):
-        out["skeleton"] = skeleton_view(await svc.table_for(space_id, ControllerParams()))
+        out.skeleton = skeleton_view(await svc.table_for(space_id, ControllerParams()))
     return out
 
 
