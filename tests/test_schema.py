@@ -74,5 +74,7 @@ def test_openapi_names_the_response_types(tmp_path: Path) -> None:
     assert "SpaceOut" in response("/v1/spaces", "post", "201")
     assert "SpaceDetail" in response("/v1/spaces/{space_id}", "get", "200")
     assert "Validation" in response("/v1/spaces/validate", "post", "200")
+    assert "RoomView" in response("/v1/rooms/{room_id}", "get", "200")
+    assert "RoomView" in response("/v1/rooms", "post", "201")
     seat = api["components"]["schemas"]["SeatOut"]["properties"]
     assert seat["ws_url"]["examples"] and seat["expires_in"]["description"]

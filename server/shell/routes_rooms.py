@@ -78,6 +78,44 @@ class RoomSummary(BaseModel):
     common_resets: int | None = Field(examples=[12], description="null for ended rooms")
 
 
+class PlayerView(BaseModel):
+    """A player as the API shows them (to its key holders: physical poses included)."""
+
+    player_id: str
+    name: str
+    space_id: str
+    phase: Literal["reserved", "idle", "walking", "resetting"]
+    connected: bool
+    speed: float = Field(description="virtual walking speed, m/s, from the last segment")
+    physical: tuple[float, float, float]
+    virtual: tuple[float, float, float]
+    target: tuple[float, float] | None
+    gains: dict[str, float]
+    destination: tuple[float, float] | None
+    virtual_distance: float
+    resets_triggered: int
+    mean_distance_between_resets: float | None
+
+
+class RoomView(BaseModel):
+    """A room: live ones with their players and resets, ended ones as stored."""
+
+    id: str = Field(examples=["rm_3f2a9c1d0b7e"])
+    method: str = Field(examples=["bottleneck"])
+    state: Literal["live", "closed", "interrupted"]
+    max_players: int
+    target_mode: Literal["client", "random"]
+    params: dict[str, float | int | str]
+    sync_hz: float | None = None
+    common_resets: int | None = None
+    reset_open: int | None = None
+    timeline: list[dict[str, Any]] | None = None
+    props: dict[str, Any] | None = None
+    players: list[PlayerView] | None = None
+    created: float | None = None
+    ended: float | None = None
+
+
 class SeatOut(BaseModel):
     """A reserved seat: what the game's backend hands the headset."""
 
@@ -88,7 +126,7 @@ class SeatOut(BaseModel):
 
 
 @router.post("", status_code=201)
-async def create_room(body: RoomIn, svc: ServiceDep, caller: WriterDep) -> dict[str, Any]:
+async def create_room(body: RoomIn, svc: ServiceDep, caller: WriterDep) -> RoomView:
     try:
         params = ControllerParams(**body.params.model_dump())
         svc.check_room_quota(caller.key)
@@ -112,7 +150,7 @@ async def create_room(body: RoomIn, svc: ServiceDep, caller: WriterDep) -> dict[
         params=params,
         config=config,
     )
-    return live.room.snapshot()
+    return RoomView.model_validate(finite(live.room.snapshot()))
 
 
 @router.get("")
@@ -141,15 +179,14 @@ async def list_rooms(
 
 
 @router.get("/{room_id}")
-async def get_room(room_id: str, svc: ServiceDep, _: ReaderDep) -> dict[str, Any]:
+async def get_room(room_id: str, svc: ServiceDep, _: ReaderDep) -> RoomView:
     live = svc.rooms.get(room_id)
     if live is not None:
-        snapshot: dict[str, Any] = finite(live.room.snapshot())
-        return snapshot
+        return RoomView.model_validate(finite(live.room.snapshot()))
     row = await asyncio.to_thread(svc.store.room, room_id)
     if row is None:
         raise HTTPException(404, f"no room {room_id}")
-    return row
+    return RoomView.model_validate(row)
 
 
 @router.post("/{room_id}/seats", status_code=201)
