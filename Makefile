@@ -39,9 +39,11 @@ clients/web/node_modules/.installed: clients/web/package.json clients/web/packag
 test: $(TEST_STAMP) browser
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
-	$(BIN)/mypy fairwalk rdw_core rdw_sim server clients experiments tests bench
-	# Four workers on two cores: most tests wait on real sockets and clocks, not the CPU.
-	$(BIN)/pytest -n 4
+	# mypy checks beside the suite, whose four workers mostly wait on sockets and clocks:
+	# both must pass, and neither waits for the other.
+	@$(BIN)/mypy fairwalk rdw_core rdw_sim server clients experiments tests bench & mypy=$$!; \
+		$(BIN)/pytest -n 4; tests=$$?; wait $$mypy; types=$$?; \
+		[ $$tests -eq 0 ] && [ $$types -eq 0 ] || { echo "make test: pytest $$tests, mypy $$types"; exit 1; }
 
 bench: $(TEST_STAMP)
 	$(BIN)/python bench/bench_core.py
