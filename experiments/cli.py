@@ -6,12 +6,16 @@ import argparse
 import shlex
 import sys
 import time
+from dataclasses import fields, replace
 from pathlib import Path
+from typing import Any
 
 from experiments.configs import Configuration, configurations, load_space
-from experiments.errors import LayoutFileError
+from experiments.errors import ExperimentError, LayoutFileError
 from experiments.report import summarise, write_csv, write_json, write_markdown, write_plots
 from experiments.sweep import run_sweep
+from rdw_core.errors import RdwError
+from rdw_core.params import ControllerParams
 from rdw_sim import METHODS, SimConfig
 
 
@@ -29,6 +33,26 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--distance", type=float, default=400.0, help="virtual metres per user per trial"
     )
     p.add_argument("--dt", type=float, default=SimConfig().dt, help="simulation step, seconds")
+    p.add_argument(
+        "--buffer",
+        type=float,
+        default=ControllerParams().buffer,
+        help="reset distance from walls and obstacles, metres",
+    )
+    p.add_argument(
+        "--param",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="a ControllerParams field (k, delta, orientations, min_radius, ...); repeatable",
+    )
+    p.add_argument(
+        "--speeds",
+        nargs="+",
+        type=float,
+        default=None,
+        help="virtual walking speed of each user, m/s (one per user; default 1 for all)",
+    )
     p.add_argument("--out", type=Path, default=Path("out/sim"))
     p.add_argument("--no-sanity", action="store_true", help="skip the single-user sanity table")
 
@@ -56,11 +80,31 @@ def run(args: argparse.Namespace) -> int:
     if args.trials < 1:
         print("fairwalk sim: --trials must be at least 1", file=sys.stderr)
         return 2
-    sim = SimConfig(distance=args.distance, dt=args.dt)
+    try:
+        params = controller_params(args.param, args.buffer)
+    except ExperimentError as exc:
+        print(f"fairwalk sim: {exc}", file=sys.stderr)
+        return 2
+    speeds = tuple(args.speeds) if args.speeds else None
+    if speeds is not None and any(c.users != len(speeds) for c in configs):
+        counts = sorted({c.users for c in configs})
+        print(
+            f"fairwalk sim: --speeds gives {len(speeds)} speeds; the configurations have "
+            f"{', '.join(map(str, counts))} users",
+            file=sys.stderr,
+        )
+        return 2
+    sim = SimConfig(distance=args.distance, dt=args.dt, speeds=speeds)
     args.out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     results = run_sweep(
-        configs, methods, trials=args.trials, seed=args.seed, workers=args.workers, sim=sim
+        configs,
+        methods,
+        trials=args.trials,
+        seed=args.seed,
+        workers=args.workers,
+        sim=sim,
+        params=params,
     )
     sanity = None
     if not args.spaces and not args.no_sanity:
@@ -71,13 +115,20 @@ def run(args: argparse.Namespace) -> int:
             trials=args.trials,
             seed=args.seed,
             workers=args.workers,
-            sim=sim,
+            sim=replace(sim, speeds=None),
+            params=params,
         )
         sanity = summarise(sanity_configs, methods, sanity_results)
         write_json(args.out / "sanity.json", sanity)
     wall = time.perf_counter() - t0
     summary = summarise(configs, methods, results)
     summary["command"] = command
+    summary["settings"] = {
+        "dt": sim.dt,
+        "distance": sim.distance,
+        "speeds": list(speeds) if speeds else None,
+        "params": params_dict(params),
+    }
     summary["wall_time"] = wall
     write_csv(args.out / "trials.csv", results, configs)
     write_json(args.out / "summary.json", summary)
@@ -91,3 +142,29 @@ def run(args: argparse.Namespace) -> int:
         print(f"  {c['name']:<8} median common resets: {med}  (fewest: {best})")
     print(f"wrote {args.out / 'report.md'}, summary.json, trials.csv and {len(plots)} box plots")
     return 0
+
+
+def controller_params(assignments: list[str], buffer: float) -> ControllerParams:
+    """``ControllerParams`` from ``NAME=VALUE`` strings (typed by each field's default)."""
+    default = ControllerParams()
+    known = {f.name: f for f in fields(ControllerParams) if f.init}
+    values: dict[str, Any] = {"buffer": buffer}
+    for item in assignments:
+        name, sep, raw = item.partition("=")
+        if not sep or name not in known:
+            raise ExperimentError(
+                f"--param takes NAME=VALUE with NAME one of {', '.join(known)}; got {item!r}"
+            )
+        kind = type(getattr(default, name))
+        try:
+            values[name] = kind(raw)
+        except ValueError:
+            raise ExperimentError(f"--param {name}: {raw!r} is not a {kind.__name__}") from None
+    try:
+        return ControllerParams(**values)
+    except RdwError as exc:
+        raise ExperimentError(f"--param: {exc}") from None
+
+
+def params_dict(params: ControllerParams) -> dict[str, Any]:
+    return {f.name: getattr(params, f.name) for f in fields(ControllerParams) if f.init}

@@ -134,6 +134,17 @@ def write_markdown(
         f"Wall time of the sweep: {wall_time:.0f} s.",
         "",
     ]
+    settings = summary.get("settings")
+    if settings:
+        p = settings["params"]
+        speeds = settings["speeds"] or "1 m/s for every user"
+        lines += [
+            f"Step dt = {settings['dt']:g} s; reset buffer {p['buffer']:g} m; virtual distance "
+            f"{settings['distance']:g} m per user; speeds {speeds}; controller parameters "
+            + ", ".join(f"{k} = {v}" for k, v in p.items() if k != "buffer")
+            + ".",
+            "",
+        ]
     for c in summary["configurations"]:
         lines += [
             f"## {c['name']} ({c['users']} users: {', '.join(c['spaces'])})",

@@ -36,12 +36,12 @@ def trial_seeds(seed: int, config_index: int, trials: int) -> list[np.random.See
     return children(per_config, trials)
 
 
-def _job(args: tuple[Configuration, int, str, int, int, SimConfig]) -> JobResult:
-    config, index, method, seed, trials, sim = args
+def _job(
+    args: tuple[Configuration, int, str, int, int, SimConfig, ControllerParams],
+) -> JobResult:
+    config, index, method, seed, trials, sim, params = args
     t0 = time.perf_counter()
-    results = simulate(
-        config.spaces, method, trial_seeds(seed, index, trials), ControllerParams(), sim
-    )
+    results = simulate(config.spaces, method, trial_seeds(seed, index, trials), params, sim)
     return JobResult(config.name, method, results, time.perf_counter() - t0)
 
 
@@ -53,6 +53,7 @@ def run_sweep(
     seed: int,
     workers: int,
     sim: SimConfig | None = None,
+    params: ControllerParams | None = None,
     progress: bool = True,
     indexes: Sequence[int] | None = None,
 ) -> list[JobResult]:
@@ -60,9 +61,12 @@ def run_sweep(
     ``indexes`` gives each configuration's index in the sweep whose seeds are wanted
     (default: its position in ``configs``)."""
     sim = sim or SimConfig()
+    params = params or ControllerParams()
     where = list(indexes) if indexes is not None else list(range(len(configs)))
     jobs = [
-        (c, i, m, seed, trials, sim) for c, i in zip(configs, where, strict=True) for m in methods
+        (c, i, m, seed, trials, sim, params)
+        for c, i in zip(configs, where, strict=True)
+        for m in methods
     ]
     # Longest first (more users, the paper's method) so the last worker is not left alone.
     order = sorted(

@@ -85,3 +85,30 @@ def test_the_committed_sweep_is_reproduced() -> None:
     # The first trial of a job depends on its seed alone, so it is checked as is; rooms
     # with obstacles use the padding, the reset rule's corners and R2G.
     assert differences(COMMITTED, trials=1, methods=["none"], names=["D1"]) == []
+
+
+def test_sim_takes_controller_params_a_buffer_and_per_user_speeds(tmp_path: Path) -> None:
+    import json
+
+    from experiments.cli import controller_params
+    from experiments.errors import ExperimentError
+    from fairwalk.cli import main
+
+    p = controller_params(["k=6", "min_radius=5", "segment_policy=skeleton"], 0.2)
+    assert (p.k, p.min_radius, p.segment_policy, p.buffer) == (6, 5.0, "skeleton", 0.2)
+    for bad in (["nope=1"], ["k=six"], ["k"], ["k=0"]):
+        with pytest.raises(ExperimentError):
+            controller_params(bad, 0.4)
+    layouts = sorted(
+        (Path(__file__).resolve().parent.parent / "experiments/layouts").glob("*.json")
+    )
+    out = tmp_path / "sim"
+    argv = ["sim", "--spaces", str(layouts[0]), str(layouts[1]), "--method", "none",
+            "--trials", "2", "--workers", "1", "--distance", "30", "--buffer", "0.2",
+            "--param", "k=6", "--speeds", "1.0", "1.3", "--out", str(out)]  # fmt: skip
+    assert main(argv) == 0
+    settings = json.loads((out / "summary.json").read_text())["settings"]
+    assert settings["speeds"] == [1.0, 1.3] and settings["params"]["buffer"] == 0.2
+    assert settings["params"]["k"] == 6 and settings["dt"] == 0.05
+    assert "reset buffer 0.2 m" in (out / "report.md").read_text()
+    assert main([*argv[:-2], "--speeds", "1.0", "--out", str(out)]) == 2  # 1 speed, 2 users
