@@ -118,6 +118,21 @@ def write_csv(path: Path, results: Sequence[JobResult], configs: Sequence[Config
         w.writerows(trial_rows(results, configs))
 
 
+# Whose each method is: the paper's own comparison (its baselines and its method), or
+# added by this project (the APFs, and the no-redirection reference).
+ORIGIN = {
+    "bottleneck": "the paper's method",
+    "s2c": "paper baseline",
+    "s2o": "paper baseline",
+    "zigzag": "paper baseline",
+    "dapf": "paper baseline",
+    "srl": "paper baseline",
+    "thomas-apf": "added (APF)",
+    "messinger-apf": "added (APF)",
+    "none": "reference (R2G)",
+}
+
+
 def write_markdown(
     path: Path,
     summary: dict[str, Any],
@@ -150,8 +165,8 @@ def write_markdown(
             f"## {c['name']} ({c['users']} users: {', '.join(c['spaces'])})",
             "",
             "| method | median | IQR | mean | virtual m between resets"
-            " | p vs bottleneck (Bonferroni) |",
-            "|---|---|---|---|---|---|",
+            " | p vs bottleneck (Bonferroni) | whose |",
+            "|---|---|---|---|---|---|---|",
         ]
         for m in methods:
             s = c["methods"][m]
@@ -159,7 +174,7 @@ def write_markdown(
             ptxt = "-" if p is None else f"{p:.2g}"
             lines.append(
                 f"| {m} | {s['median']:.1f} | {s['q1']:.1f}-{s['q3']:.1f} | {s['mean']:.2f} | "
-                f"{s['distance_between_resets']:.1f} | {ptxt} |"
+                f"{s['distance_between_resets']:.1f} | {ptxt} | {ORIGIN.get(m, '-')} |"
             )
         kp = c["kruskal_p"]
         lines += [

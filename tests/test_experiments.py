@@ -62,6 +62,7 @@ def test_summary_and_report_say_what_the_trials_say(tmp_path: Path) -> None:
     text = path.read_text()
     assert "| none | 13.0 | 11.5-14.5 | 13.00 |" in text
     assert "| bottleneck | 5.5 |" in text
+    assert text.count("| reference (R2G) |") == 1 and "| the paper's method |" in text
 
 
 def test_identical_groups_have_no_difference() -> None:
