@@ -11,7 +11,6 @@ SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 
 $(VENV)/bin/python:
 	$(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install --quiet --upgrade pip
 
 # The service alone needs only the package; the checks add the dev and experiment extras.
 $(RUN_STAMP): pyproject.toml $(VENV)/bin/python
