@@ -18,9 +18,11 @@ def request(
     *,
     headers: dict[str, str] | None = None,
     timeout: float = 10.0,
+    raw: bytes | None = None,
 ) -> tuple[int, Any]:
-    """``(status, body)``; the body is parsed JSON, or text where it is not JSON."""
-    data = None if body is None else json.dumps(body).encode()
+    """``(status, body)``; the body is parsed JSON, or text where it is not JSON. ``raw``
+    sends bytes exactly as given instead of ``body`` encoded as JSON."""
+    data = raw if raw is not None else None if body is None else json.dumps(body).encode()
     req = urllib.request.Request(
         url,
         data=data,

@@ -5,8 +5,6 @@ from __future__ import annotations
 import asyncio
 import json
 import math
-import urllib.error
-import urllib.request
 from typing import Any
 
 import websockets
@@ -31,18 +29,7 @@ def raw_http(
     method: str, url: str, data: bytes, headers: dict[str, str] | None = None
 ) -> tuple[int, Any]:
     """A request with a body sent exactly as given (not JSON-encoded by us)."""
-    req = urllib.request.Request(
-        url,
-        data=data,
-        method=method,
-        headers={"Content-Type": "application/json", **(headers or {})},
-    )
-    try:
-        with urllib.request.urlopen(req, timeout=10) as r:
-            raw, status = r.read(), r.status
-    except urllib.error.HTTPError as exc:
-        raw, status = exc.read(), exc.code
-    return status, json.loads(raw) if raw else None
+    return request(method, url, headers=headers, raw=data)
 
 
 OPEN: list[ClientConnection] = []

@@ -180,7 +180,8 @@ class Encoded:
     text: str
 
 
-ServerMessage = (
+# Every message model the server sends (the published schema is made from this union).
+ModelMessage = (
     Welcome
     | PlayerJoined
     | PlayerLeft
@@ -193,8 +194,8 @@ ServerMessage = (
     | GameEvent
     | Props
     | Error
-    | Encoded
 )
+ServerMessage = ModelMessage | Encoded
 
 
 def encode(message: ServerMessage) -> str:

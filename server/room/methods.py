@@ -64,16 +64,21 @@ class NoRedirection:
 
     @staticmethod
     def _plain(user: UserState, heading: float | None) -> Decision:
-        return Decision(
-            user_id=user.user_id,
-            role=Role.LONGEST,
-            reset_heading=heading,
-            curvature=0.0,
-            translation_gain=1.0,
-            walk_time=math.inf,
-            destination=None,
-            bottleneck_time=math.inf,
-        )
+        return neutral_decision(user.user_id, heading)
+
+
+def neutral_decision(user_id: str, heading: float | None) -> Decision:
+    """Gains of 1 and, at a reset, ``heading``: no redirection (also the reset fallback)."""
+    return Decision(
+        user_id=user_id,
+        role=Role.LONGEST,
+        reset_heading=heading,
+        curvature=0.0,
+        translation_gain=1.0,
+        walk_time=math.inf,
+        destination=None,
+        bottleneck_time=math.inf,
+    )
 
 
 @lru_cache(maxsize=256)

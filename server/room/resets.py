@@ -14,12 +14,13 @@ from dataclasses import replace
 import numpy as np
 
 from rdw_core.contact import contact_distance
-from rdw_core.controller import Decision, Role
+from rdw_core.controller import Decision
 from rdw_core.skeleton import SkeletonTable
 from server.errors import ErrorCode, ProtocolError
 from server.room import views
 from server.room.effects import DecideReset, Effect, Log, Send
 from server.room.messages import XY, Reset, ResetCause, Resume
+from server.room.methods import neutral_decision
 from server.room.state import Lifecycle, OpenReset, Phase, Player, RoomState
 
 TIMELINE_LENGTH = 50
@@ -106,7 +107,7 @@ def fall_back(room: RoomState, reset_id: int, now: float) -> list[Effect]:
     if reset is None or reset.reset_id != reset_id or reset.decided:
         return []
     decisions = [
-        _neutral(p.player_id, safe_heading(p.table, room.params.buffer, *p.motion.phys[:2]))
+        neutral_decision(p.player_id, safe_heading(p.table, room.params.buffer, *p.motion.phys[:2]))
         for p in room.players.values()
         if p.phase is Phase.RESETTING and not p.reset_done
     ]
@@ -146,19 +147,6 @@ def safe_heading(table: SkeletonTable, buffer: float, x: float, y: float) -> flo
         return float(headings[int(np.argmax(lengths))])
     cx, cy = table.space.walkable.representative_point().coords[0]
     return math.atan2(cy - y, cx - x)  # nowhere clear (outside the room): face its middle
-
-
-def _neutral(player_id: str, heading: float) -> Decision:
-    return Decision(
-        user_id=player_id,
-        role=Role.LONGEST,
-        reset_heading=heading,
-        curvature=0.0,
-        translation_gain=1.0,
-        walk_time=math.inf,
-        destination=None,
-        bottleneck_time=math.inf,
-    )
 
 
 def on_reset_done(room: RoomState, player: Player, reset_id: int, now: float) -> list[Effect]:

@@ -12,37 +12,10 @@ from typing import Annotated, Any
 
 from pydantic import Field, TypeAdapter
 
-from server.room.messages import (
-    Error,
-    Gains,
-    GameEvent,
-    PlayerJoined,
-    PlayerLeft,
-    Pong,
-    Props,
-    Reset,
-    Resume,
-    Target,
-    Welcome,
-    World,
-)
+from server.room.messages import ModelMessage
 from server.room.protocol import CLIENT_MESSAGE, PROTOCOL_VERSION
 
-ServerFrame = Annotated[
-    Welcome
-    | PlayerJoined
-    | PlayerLeft
-    | Gains
-    | Target
-    | Reset
-    | Resume
-    | Pong
-    | World
-    | GameEvent
-    | Props
-    | Error,
-    Field(discriminator="type"),
-]
+ServerFrame = Annotated[ModelMessage, Field(discriminator="type")]
 SERVER_FRAME: TypeAdapter[ServerFrame] = TypeAdapter(ServerFrame)
 DIALECT = "https://json-schema.org/draft/2020-12/schema"
 
