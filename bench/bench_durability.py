@@ -16,7 +16,6 @@ import os
 import signal
 import sqlite3
 import sys
-import tempfile
 import time
 from pathlib import Path
 from typing import Any
@@ -26,9 +25,8 @@ import websockets
 from clients.http import call
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_server import free_port, start
+from bench_server import fairwalk_serve
 
-ROOT = Path(__file__).resolve().parent.parent
 RATE = 20.0
 STREAM_S = 4.0
 RUNS = 3
@@ -48,7 +46,7 @@ async def stream(seat: dict[str, Any], phase: float, stop: asyncio.Event) -> int
             while not stop.is_set():
                 a = phase + (time.monotonic() - t0)  # 0.5 m/s on a 0.5 m radius
                 pose = {"x": 2.5 + 0.5 * math.cos(a), "y": 2.5 + 0.5 * math.sin(a)}
-                pose["heading"] = a + math.pi / 2
+                pose["heading"] = math.remainder(a + math.pi / 2, 2 * math.pi)
                 seq += 1
                 msg = {"type": "pose", "seq": seq, "t": 0, "physical": pose, "virtual": pose}
                 await ws.send(json.dumps(msg))
@@ -66,37 +64,27 @@ async def _drain(ws: Any) -> None:
 
 
 async def one_run(players: int) -> dict[str, float]:
-    port = free_port()
-    base = f"http://127.0.0.1:{port}"
-    with tempfile.TemporaryDirectory() as data:
-        env = {**os.environ, "PYTHONPATH": str(ROOT), "FAIRWALK_POSE_LOG_HZ": "1000"}
-        cmd = [sys.executable, "-m", "fairwalk", "serve", "--port", str(port), "--data-dir", data]
-        proc = start(cmd, port, env)
-        try:
-            space = call(
-                "POST", f"{base}/v1/spaces", {"boundary": [[0, 0], [5, 0], [5, 5], [0, 5]]}
-            )
-            seats = []
-            for r in range(players // 4):
-                room = call("POST", f"{base}/v1/rooms", {"max_players": 4})["id"]
-                for i in range(4):
-                    body = {"name": f"p{r}-{i}", "space_id": space["id"]}
-                    seats.append(call("POST", f"{base}/v1/rooms/{room}/seats", body))
-            stop = asyncio.Event()
-            tasks = [
-                asyncio.create_task(stream(s, 2 * math.pi * i / len(seats), stop))
-                for i, s in enumerate(seats)
-            ]
-            await asyncio.sleep(STREAM_S)
-            killed_at = time.time()
-            os.kill(proc.pid, signal.SIGKILL)
-            proc.wait(timeout=10)
-            stop.set()
-            sent = sum(await asyncio.gather(*tasks))
-        finally:
-            if proc.poll() is None:
-                proc.kill()
-        with sqlite3.connect(Path(data) / "fairwalk.sqlite3") as conn:
+    with fairwalk_serve(FAIRWALK_POSE_LOG_HZ="1000") as (base, proc, data):
+        square = {"boundary": [[0, 0], [5, 0], [5, 5], [0, 5]]}
+        space = call("POST", f"{base}/v1/spaces", square)
+        seats = []
+        for r in range(players // 4):
+            room = call("POST", f"{base}/v1/rooms", {"max_players": 4})["id"]
+            for i in range(4):
+                body = {"name": f"p{r}-{i}", "space_id": space["id"]}
+                seats.append(call("POST", f"{base}/v1/rooms/{room}/seats", body))
+        stop = asyncio.Event()
+        tasks = [
+            asyncio.create_task(stream(s, 2 * math.pi * i / len(seats), stop))
+            for i, s in enumerate(seats)
+        ]
+        await asyncio.sleep(STREAM_S)
+        killed_at = time.time()
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=10)
+        stop.set()
+        sent = sum(await asyncio.gather(*tasks))
+        with sqlite3.connect(data / "fairwalk.sqlite3") as conn:
             newest, count = conn.execute(
                 "SELECT MAX(t), COUNT(*) FROM events WHERE kind = 'pose'"
             ).fetchone()

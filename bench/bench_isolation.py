@@ -17,9 +17,7 @@ import argparse
 import asyncio
 import json
 import math
-import os
 import sys
-import tempfile
 import time
 from pathlib import Path
 from typing import Any
@@ -30,9 +28,8 @@ import websockets
 from clients.http import call
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_server import free_port, start
+from bench_server import fairwalk_serve
 
-ROOT = Path(__file__).resolve().parent.parent
 RATE = 30.0  # poses a second
 SPEED = 1.2  # m/s
 TURN = 8.0  # rad/s when turning to a reset heading
@@ -60,6 +57,8 @@ class Walker:
 
     async def _read(self) -> None:
         async for raw in self.ws:
+            if isinstance(raw, str) and raw.startswith('{"type":"world"'):
+                continue  # a scripted headset draws no avatars: measure the server, not us
             msg = json.loads(raw)
             if msg["type"] == "reset":
                 self.arrivals[msg["reset_id"]] = time.time()
@@ -128,17 +127,8 @@ async def measure(base: str, small: Walker, room: str, resets: int) -> list[floa
 
 
 async def main(resets: int) -> dict[str, Any]:
-    port = free_port()
-    base = f"http://127.0.0.1:{port}"
-    with tempfile.TemporaryDirectory() as data:
-        env = {**os.environ, "PYTHONPATH": str(ROOT)}
-        cmd = [sys.executable, "-m", "fairwalk", "serve", "--port", str(port), "--data-dir", data]
-        proc = start(cmd, port, env)
-        try:
-            return await _run(base, resets)
-        finally:
-            proc.terminate()
-            proc.wait(timeout=20)
+    with fairwalk_serve() as (base, _, _):
+        return await _run(base, resets)
 
 
 async def _run(base: str, resets: int) -> dict[str, Any]:

@@ -18,7 +18,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -41,6 +41,25 @@ def free_port() -> int:
 def pin(pid: int, core: int) -> None:
     if hasattr(os, "sched_setaffinity") and os.cpu_count() and os.cpu_count() > 1:  # type: ignore[operator]
         os.sched_setaffinity(pid, {core})
+
+
+@contextlib.contextmanager
+def fairwalk_serve(
+    **env_extra: str,
+) -> Iterator[tuple[str, subprocess.Popen[bytes], Path]]:
+    """``fairwalk serve`` on a free port with a fresh data folder: (base URL, process,
+    data folder); stopped afterwards unless the caller ended it already."""
+    port = free_port()
+    with tempfile.TemporaryDirectory() as data:
+        env = {**os.environ, "PYTHONPATH": str(ROOT), **env_extra}
+        cmd = [sys.executable, "-m", "fairwalk", "serve", "--port", str(port), "--data-dir", data]
+        proc = start(cmd, port, env)
+        try:
+            yield f"http://127.0.0.1:{port}", proc, Path(data)
+        finally:
+            if proc.poll() is None:
+                proc.terminate()
+                proc.wait(timeout=20)
 
 
 def start(cmd: list[str], port: int, env: dict[str, str]) -> subprocess.Popen[bytes]:

@@ -17,9 +17,7 @@ import argparse
 import asyncio
 import json
 import math
-import os
 import sys
-import tempfile
 import time
 from pathlib import Path
 from typing import Any
@@ -30,9 +28,8 @@ import websockets
 from clients.http import call
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_server import free_port, start
+from bench_server import fairwalk_serve
 
-ROOT = Path(__file__).resolve().parent.parent
 RATE = 90.0
 PLAYERS = 6
 HANDS = [
@@ -75,7 +72,8 @@ class Client:
         next_tick = t0
         while (now := time.perf_counter()) - t0 < seconds:
             a = phase + 0.8 * (now - t0)
-            pose = {"x": 2.5 + 0.5 * math.cos(a), "y": 2.5 + 0.5 * math.sin(a), "heading": a}
+            h = math.remainder(a, 2 * math.pi)  # radians within a turn, as the server takes
+            pose = {"x": 2.5 + 0.5 * math.cos(a), "y": 2.5 + 0.5 * math.sin(a), "heading": h}
             head = {"position": [pose["x"], 1.7, -pose["y"]], "orientation": [0, 0, 0, 1]}
             seq += 1
             frame = json.dumps(
@@ -100,17 +98,8 @@ class Client:
 
 
 async def run(rooms: int, seconds: float, sync_hz: float) -> dict[str, Any]:
-    port = free_port()
-    base = f"http://127.0.0.1:{port}"
-    with tempfile.TemporaryDirectory() as data:
-        env = {**os.environ, "PYTHONPATH": str(ROOT)}
-        cmd = [sys.executable, "-m", "fairwalk", "serve", "--port", str(port), "--data-dir", data]
-        proc = start(cmd, port, env)
-        try:
-            return await _load(base, rooms, seconds, sync_hz)
-        finally:
-            proc.terminate()
-            proc.wait(timeout=20)
+    with fairwalk_serve() as (base, _, _):
+        return await _load(base, rooms, seconds, sync_hz)
 
 
 async def _load(base: str, rooms: int, seconds: float, sync_hz: float) -> dict[str, Any]:
