@@ -181,7 +181,8 @@ def test_a_decision_worker_that_dies_is_replaced(tmp_path: Path) -> None:
     import os
     import signal
 
-    with live_server(tmp_path) as server:
+    # One worker, killed: only its replacement can decide (the fallback would hide it).
+    with live_server(tmp_path, decision_workers=1, decision_deadline=3.0) as server:
 
         async def scenario() -> None:
             _, p = await one_player(server.http)
@@ -193,7 +194,9 @@ def test_a_decision_worker_that_dies_is_replaced(tmp_path: Path) -> None:
             os.kill(pid, signal.SIGKILL)
             await asyncio.sleep(0.5)
             await walk_to_wall(p)
-            reset = await p.expect("reset", timeout=3)
+            reset = await p.expect("reset", timeout=5)
+            assert svc.metrics.value("fairwalk_fallback_resets_total") == 0
+            assert svc.metrics.value("fairwalk_decision_seconds_count", kind="reset") == 1
             await p.finish_reset(reset)
             await p.expect("resume")
 

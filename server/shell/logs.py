@@ -63,5 +63,5 @@ def event(room_id: str, kind: str, player_id: str | None, data: dict[str, Any]) 
 
 
 def _brief(data: dict[str, Any]) -> dict[str, Any]:
-    keep = ("reset_id", "reason", "missing", "name", "method", "seed")
+    keep = ("reset_id", "reason", "missing", "name", "method", "seed", "code")
     return {k: data[k] for k in keep if k in data}

@@ -27,7 +27,9 @@ class Metrics:
         )
         self.resets = Counter("fairwalk_resets", "Common resets started.", registry=r)
         self.fallback_resets = Counter(
-            "fairwalk_fallback_resets", "Resets whose decisions missed the deadline.", registry=r
+            "fairwalk_fallback_resets",
+            "Resets that fell back: their decisions were late or failed.",
+            registry=r,
         )
         self.decision_seconds = Histogram(
             "fairwalk_decision_seconds",

@@ -9,6 +9,7 @@ ending its worker (a thread cannot be stopped), and a worker that dies is replac
 from __future__ import annotations
 
 import asyncio
+import logging
 import multiprocessing
 from collections.abc import Callable
 from concurrent.futures.process import BrokenProcessPool
@@ -20,6 +21,7 @@ from server.shell import workers
 
 # forkserver: workers are forked from a clean process that has imported the controller
 # once, never from the service's own (which holds threads and sockets).
+log = logging.getLogger("fairwalk")
 _CONTEXT = multiprocessing.get_context("forkserver")
 _CONTEXT.set_forkserver_preload(["server.shell.workers"])
 
@@ -43,12 +45,27 @@ class WorkerPool:
         self.waiting = 0
         self.closed = False
         self._inflight: set[asyncio.Future[Any]] = set()
-        self._pool = pebble.ProcessPool(
-            max_workers=size,
+        self._db_path = db_path
+        self._pool = self._new_pool()
+
+    def _new_pool(self) -> pebble.ProcessPool:
+        return pebble.ProcessPool(
+            max_workers=self.size,
             initializer=workers.init_worker,
-            initargs=(db_path,),
+            initargs=(self._db_path,),
             context=_CONTEXT,
         )
+
+    def _submit(self, fn: Callable[..., Any], *args: Any) -> Any:
+        try:
+            return self._pool.submit(fn, self.timeout, *args)
+        except (RuntimeError, BrokenProcessPool):
+            # pebble gives a pool up for good when a worker dies in some states (an idle
+            # one killed, say): start a new pool rather than refuse every task from now on.
+            log.warning("the %s pool broke; starting a new one", self.name)
+            self._pool.stop()  # type: ignore[no-untyped-call]
+            self._pool = self._new_pool()
+            return self._pool.submit(fn, self.timeout, *args)
 
     def warm(self) -> None:
         """Start every worker now rather than at the first decision."""
@@ -61,8 +78,8 @@ class WorkerPool:
             raise PoolClosedError(f"the {self.name} pool is stopped")
         if self.waiting >= self.max_waiting:
             raise PoolFullError(f"{self.waiting} {self.name} tasks are already waiting")
+        task = asyncio.wrap_future(self._submit(fn, *args))
         self.waiting += 1
-        task = asyncio.wrap_future(self._pool.submit(fn, self.timeout, *args))
         self._inflight.add(task)
         try:
             return await task

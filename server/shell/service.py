@@ -338,14 +338,7 @@ class Service:
                 case Send(to=to, message=message):
                     text = encode(message)
                     if isinstance(message, Error):
-                        self.metrics.errors_sent.inc()
-                        logs.EVENTS.info(
-                            "room=%s error=%s to=%s",
-                            live.room.room_id,
-                            message.code,
-                            ",".join(to),
-                            extra={"fields": {"room": live.room.room_id, "error": message.code}},
-                        )
+                        self._error_sent(message.code, to, live)
                     for pid in to:
                         conn = live.conns.get(pid)
                         if conn is None:
@@ -434,6 +427,7 @@ class Service:
             return  # shutting down
         except Exception:
             log.exception("room %s: reset decision failed", room.room_id)
+            self.metrics.fallback_resets.inc()
             self.dispatch(live, room.fall_back(eff.reset_id, self.now()))
             return
         self.dispatch(live, room.apply_reset_decisions(eff.reset_id, decisions, self.now()))
@@ -474,11 +468,17 @@ class Service:
             log.exception("room %s: a controller call failed", room_id)
             return None
 
+    def _error_sent(self, code: str, to: tuple[str, ...], live: LiveRoom | None) -> None:
+        """Every error sent, from a room or from the shell: counted, and one log line."""
+        self.metrics.errors_sent.inc()
+        room = live.room.room_id if live is not None else None
+        logs.event(room or "-", "error", ",".join(to), {"code": code})
+
     def send_error(
         self, conn: Connection, code: ErrorCode, message: str, live: LiveRoom | None = None
     ) -> None:
         """An ``error`` straight from the shell (not from a room), counted like the others;
         a player whose queue is full is dropped, as for any other message."""
-        self.metrics.errors_sent.inc()
+        self._error_sent(code, (conn.player_id,), live)
         if not conn.push(encode(Error(code=code, message=message))) and live is not None:
             self._drop_slow(live, conn)
