@@ -84,6 +84,8 @@ class Batch:
         self.reset_heading = np.zeros(self.shape)
         self.step_distance = np.zeros(self.shape)  # physical metres of the last step
         self.turn_step = np.zeros(self.shape)  # the users' own rotation on the last step
+        self.walk_advance = np.zeros(self.shape)  # their virtual metres on the last step
+        self.due = np.zeros(self.shape, dtype=bool)  # who was due at the latest reset start
         self.virtual = np.zeros(self.shape)
         self.physical = np.zeros(self.shape)
         self.gain_weighted = np.zeros(self.shape)

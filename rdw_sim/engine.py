@@ -90,6 +90,10 @@ def _walk(b: Batch, m: Method, moving: BoolArray) -> None:
     w = plan_step(b.phase, b.vx, b.vy, b.vh, b.tx, b.ty, moving, b.speed, config.turn_rate, dt)
     g_lo, g_hi = params.gain_t_min, params.gain_t_max
     if isinstance(m, SteeringMethod):
+        # Steering methods see this step's own motion, as OpenRDW's redirectors see the
+        # frame's head motion: the user's own (virtual) turn and virtual advance.
+        b.turn_step = w.rot
+        b.walk_advance = w.adv
         steer, gain = m.steer(b, dt)
         steer = np.where(moving, steer, 0.0)
         gain = np.clip(gain, g_lo, g_hi)
@@ -132,6 +136,7 @@ def _start_common_resets(b: Batch, m: Method, moving: BoolArray) -> None:
     if not trial_due.any():
         return
     ts = np.flatnonzero(trial_due).astype(np.intp)
+    b.due = due
     b.triggered[ts] += due[ts]
     b.common[ts] += 1
     b.in_reset[ts] = True

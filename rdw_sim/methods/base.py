@@ -50,6 +50,11 @@ class SteeringMethod(Method):
 class PlanningMethod(Method):
     """Constant gains per walk segment (the paper's kind)."""
 
+    def turn_start(self, batch: Batch, t: int, j: int) -> float:
+        """The rotation gain ``g_r`` (virtual / physical) for the own turn that user ``j``
+        of trial ``t`` starts toward a new waypoint. The paper applies none."""
+        return 1.0
+
     def segment_start(self, batch: Batch, t: int, j: int) -> tuple[float, float]:
         """(curvature, translation gain) for user ``j`` of trial ``t``, who has just
         turned toward a new waypoint."""
