@@ -17,6 +17,7 @@ from experiments.sweep import run_sweep
 from rdw_core.errors import RdwError
 from rdw_core.params import ControllerParams
 from rdw_sim import METHODS, SimConfig
+from rdw_sim.batch import fitting_dt
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -32,7 +33,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--distance", type=float, default=400.0, help="virtual metres per user per trial"
     )
-    p.add_argument("--dt", type=float, default=SimConfig().dt, help="simulation step, seconds")
+    p.add_argument(
+        "--dt",
+        type=float,
+        default=None,
+        help=f"simulation step, seconds (default {SimConfig().dt}, or less where a step "
+        "would cross the reset buffer)",
+    )
     p.add_argument(
         "--buffer",
         type=float,
@@ -52,6 +59,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         type=float,
         default=None,
         help="virtual walking speed of each user, m/s (one per user; default 1 for all)",
+    )
+    p.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="tcp://HOST:PORT",
+        help="run the jobs on this Dask distributed cluster (its workers need FairWalk "
+        "installed) instead of --workers local processes",
     )
     p.add_argument("--out", type=Path, default=Path("out/sim"))
     p.add_argument("--no-sanity", action="store_true", help="skip the single-user sanity table")
@@ -94,7 +108,18 @@ def run(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
         return 2
-    sim = SimConfig(distance=args.distance, dt=args.dt, speeds=speeds)
+    dt = args.dt
+    top = max(speeds) if speeds else SimConfig().speed
+    if dt is None:
+        dt = fitting_dt(params.buffer, top, params.gain_t_min, SimConfig().dt)
+    elif not 0 < dt <= fitting_dt(params.buffer, top, params.gain_t_min, dt):
+        print(
+            f"fairwalk sim: --dt {dt} lets a user walk through the {params.buffer} m buffer in "
+            f"one step; use --dt {fitting_dt(params.buffer, top, params.gain_t_min, 1.0)} or less",
+            file=sys.stderr,
+        )
+        return 2
+    sim = SimConfig(distance=args.distance, dt=dt, speeds=speeds)
     args.out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     results = run_sweep(
@@ -105,6 +130,7 @@ def run(args: argparse.Namespace) -> int:
         workers=args.workers,
         sim=sim,
         params=params,
+        scheduler=args.scheduler,
     )
     sanity = None
     if not args.spaces and not args.no_sanity:
@@ -117,6 +143,7 @@ def run(args: argparse.Namespace) -> int:
             workers=args.workers,
             sim=replace(sim, speeds=None),
             params=params,
+            scheduler=args.scheduler,
         )
         sanity = summarise(sanity_configs, methods, sanity_results)
         write_json(args.out / "sanity.json", sanity)

@@ -4,6 +4,7 @@ Tree::
 
     ExperimentError
      +-- LayoutFileError   a layout file that cannot be read or is not a valid room
+     +-- SchedulerError    a Dask scheduler that cannot be reached
 """
 
 from __future__ import annotations
@@ -15,3 +16,7 @@ class ExperimentError(Exception):
 
 class LayoutFileError(ExperimentError, ValueError):
     """The message names the file and the problem."""
+
+
+class SchedulerError(ExperimentError, ConnectionError):
+    """The message names the scheduler's address and what went wrong."""

@@ -3,7 +3,8 @@
 Each (configuration, method) pair is one job: all its trials run in lockstep in one
 process. Trial seeds come from ``SeedSequence(seed).spawn`` per configuration and trial,
 shared by every method (common random numbers: every method sees the same paths and
-start poses), so the numbers do not depend on the number of workers.
+start poses), so the numbers do not depend on the number of workers, nor on where they run:
+the jobs go to a local process pool, or to a Dask distributed cluster (``scheduler``).
 """
 
 from __future__ import annotations
@@ -11,13 +12,14 @@ from __future__ import annotations
 import multiprocessing
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from experiments.configs import Configuration
+from experiments.errors import SchedulerError
 from rdw_core.params import ControllerParams
 from rdw_sim import SimConfig, TrialResult, simulate
 from rdw_sim.seeding import children
@@ -56,10 +58,12 @@ def run_sweep(
     params: ControllerParams | None = None,
     progress: bool = True,
     indexes: Sequence[int] | None = None,
+    scheduler: str | None = None,
 ) -> list[JobResult]:
     """Every (configuration, method) job. Trial seeds depend on a configuration's index;
     ``indexes`` gives each configuration's index in the sweep whose seeds are wanted
-    (default: its position in ``configs``)."""
+    (default: its position in ``configs``). With ``scheduler`` (``tcp://HOST:PORT``) the
+    jobs run on that Dask cluster's workers instead of ``workers`` local processes."""
     sim = sim or SimConfig()
     params = params or ControllerParams()
     where = list(indexes) if indexes is not None else list(range(len(configs)))
@@ -75,7 +79,11 @@ def run_sweep(
     )
     results: dict[int, JobResult] = {}
     t0 = time.perf_counter()
-    if workers <= 1:
+    if scheduler is not None:
+        for done, (k, res) in enumerate(_on_dask(scheduler, jobs, order), 1):
+            results[k] = res
+            _progress(progress, done, len(jobs), t0)
+    elif workers <= 1:
         for done, k in enumerate(order, 1):
             results[k] = _job(jobs[k])
             _progress(progress, done, len(jobs), t0)
@@ -88,6 +96,24 @@ def run_sweep(
     if progress:
         print(file=sys.stderr)
     return [results[k] for k in range(len(jobs))]
+
+
+def _on_dask(address: str, jobs: list[Any], order: list[int]) -> Iterator[tuple[int, JobResult]]:
+    """Run ``jobs`` on the Dask cluster at ``address``, longest first (by priority); yield
+    (index, result) as each finishes. Workers need this project installed."""
+    from distributed import Client, as_completed
+
+    try:
+        client = Client(address, timeout="10s")  # type: ignore[no-untyped-call]
+    except (OSError, TimeoutError) as exc:
+        raise SchedulerError(f"cannot reach the Dask scheduler at {address}: {exc}") from None
+    with client:
+        futures = {
+            client.submit(_job, jobs[k], pure=False, priority=len(order) - rank): k
+            for rank, k in enumerate(order)
+        }
+        for future in as_completed(futures):  # type: ignore[no-untyped-call]
+            yield futures[future], future.result()
 
 
 def _indexed(item: tuple[int, Any]) -> tuple[int, JobResult]:

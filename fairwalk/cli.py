@@ -192,6 +192,15 @@ def build_parser() -> argparse.ArgumentParser:
     )
     add_arguments(sim)
     sim.set_defaults(run=_sim)
+    from experiments import srl_train
+
+    train = sub.add_parser(
+        "train-srl",
+        help="train the SRL baseline's policy for one room size (needs the train extra)",
+        formatter_class=fmt,
+    )
+    srl_train.add_arguments(train)
+    train.set_defaults(run=srl_train.run)
     serve = sub.add_parser("serve", help="run the room service")
     serve.add_argument("--host", default=None, help="bind address (default 127.0.0.1)")
     serve.add_argument("--port", type=int, default=None, help="port (default 8000)")

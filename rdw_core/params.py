@@ -36,6 +36,10 @@ class ControllerParams:
     min_radius: float = 7.5
     gain_t_min: float = 0.86
     gain_t_max: float = 1.26
+    # Rotation gains (virtual / physical), OpenRDW2's limits; the paper's method uses none,
+    # FairWalk's own method turns users within them (rdw_sim.methods.fairwalk).
+    gain_r_min: float = 0.8
+    gain_r_max: float = 1.49
     buffer: float = 0.4
     reach_solver: ReachSolver = "exact"
     segment_policy: SegmentPolicy = "longest"
@@ -49,6 +53,8 @@ class ControllerParams:
             "min_radius": math.isfinite(self.min_radius) and self.min_radius > 0,
             "gain_t_min": math.isfinite(self.gain_t_min) and self.gain_t_min > 0,
             "gain_t_max": math.isfinite(self.gain_t_max) and self.gain_t_max >= self.gain_t_min,
+            "gain_r_min": math.isfinite(self.gain_r_min) and 0 < self.gain_r_min <= 1,
+            "gain_r_max": math.isfinite(self.gain_r_max) and self.gain_r_max >= 1,
             "buffer": math.isfinite(self.buffer) and self.buffer >= 0,
             "reach_solver": self.reach_solver in ("exact", "discrete"),
             "segment_policy": self.segment_policy in ("longest", "skeleton"),

@@ -7,7 +7,7 @@ there are.
 """
 
 from rdw_sim.batch import Batch, SimConfig
-from rdw_sim.engine import TrialResult, simulate
+from rdw_sim.engine import Simulation, TrialResult, simulate
 from rdw_sim.errors import SimError, UnknownMethodError
 from rdw_sim.methods import METHODS, make_method
 
@@ -16,6 +16,7 @@ __all__ = [
     "Batch",
     "SimConfig",
     "SimError",
+    "Simulation",
     "TrialResult",
     "UnknownMethodError",
     "make_method",

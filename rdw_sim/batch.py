@@ -33,6 +33,13 @@ class SimConfig:
     max_time: float = 7200.0  # simulated seconds before a trial is cut off
 
 
+def fitting_dt(buffer: float, max_speed: float, gain_t_min: float, preferred: float) -> float:
+    """``preferred``, or the largest step (to the millisecond) whose walk stays under 90 %
+    of the reset buffer: a user must not cross the buffer, and the wall, in one step."""
+    limit = 0.9 * buffer * gain_t_min / max_speed
+    return preferred if preferred <= limit else max(1e-3, math.floor(limit * 1000) / 1000)
+
+
 class Batch:
     """State of ``T`` trials x ``n`` users; every array is ``(T, n)`` unless said.
 
@@ -57,6 +64,14 @@ class Batch:
         self.speed = (
             np.array(config.speeds, dtype=float) if config.speeds else np.full(n, config.speed)
         )
+        top = float(self.speed.max())
+        step = top * config.dt / params.gain_t_min
+        if step >= params.buffer:
+            fits = fitting_dt(params.buffer, top, params.gain_t_min, config.dt)
+            raise InvalidSetupError(
+                f"a step of {step:.3f} m (dt {config.dt} s) crosses the {params.buffer} m reset "
+                f"buffer; use dt <= {fits}"
+            )
         self.rngs = [[np_random(s) for s in children(seq, n)] for seq in seeds]
         self.px = np.zeros(self.shape)
         self.py = np.zeros(self.shape)
@@ -79,6 +94,7 @@ class Batch:
         self.saved_phase = self.phase.copy()
         self.kappa = np.zeros(self.shape)  # held curvature and gain of planning methods
         self.gain = np.ones(self.shape)
+        self.rot_gain = np.ones(self.shape)  # rotation gain of each user's own turn
         self.next_kappa = np.zeros(self.shape)  # what they hold after the open reset
         self.next_gain = np.ones(self.shape)
         self.reset_heading = np.zeros(self.shape)

@@ -19,6 +19,7 @@ from rdw_core.space import PhysicalSpace
 from rdw_sim.batch import RESET_TURN, RESET_WAIT, Batch, SimConfig
 from rdw_sim.methods import Method, PlanningMethod, SteeringMethod, make_method
 from rdw_sim.walker import (
+    TURN,
     WALK,
     BoolArray,
     WalkStep,
@@ -61,26 +62,57 @@ def simulate(
 
     ``on_step``, if given, sees the batch after every step (tests use it to watch).
     """
-    params = params or ControllerParams()
-    config = config or SimConfig()
-    m = make_method(method) if isinstance(method, str) else method
-    b = Batch(spaces, seeds, params, config)
-    m.setup(b)
-    step = 0
-    max_steps = int(config.max_time / config.dt)
-    while b.live.any() and step < max_steps:
-        step += 1
+    sim = Simulation(spaces, method, seeds, params, config)
+    while not sim.done:
+        sim.step()
+        if on_step is not None:
+            on_step(sim.batch)
+    return sim.results()
+
+
+class Simulation:
+    """The lockstep simulation, one :meth:`step` at a time (:func:`simulate` runs it to
+    the end; a training environment steps it between its own decisions)."""
+
+    def __init__(
+        self,
+        spaces: Sequence[PhysicalSpace],
+        method: str | Method,
+        seeds: Sequence[np.random.SeedSequence],
+        params: ControllerParams | None = None,
+        config: SimConfig | None = None,
+    ) -> None:
+        self.params = params or ControllerParams()
+        self.config = config or SimConfig()
+        self.method = make_method(method) if isinstance(method, str) else method
+        self.batch = b = Batch(spaces, seeds, self.params, self.config)
+        self.method.setup(b)
+        if isinstance(self.method, PlanningMethod):  # all start by turning to a waypoint
+            for i, j in np.ndindex(*b.shape):
+                b.rot_gain[i, j] = _rotation_gain(b, self.method.turn_start(b, i, j))
+        self.steps = 0
+        self.max_steps = int(self.config.max_time / self.config.dt)
+
+    @property
+    def done(self) -> bool:
+        """Every trial has finished, or the time limit is up."""
+        return not self.batch.live.any() or self.steps >= self.max_steps
+
+    def step(self) -> None:
+        b, m = self.batch, self.method
+        self.steps += 1
         moving = b.live[:, None] & (b.phase <= WALK)
         _walk(b, m, moving)
         _start_common_resets(b, m, moving)
         _turn_for_resets(b, m)
-        if on_step is not None:
-            on_step(b)
-        finished = b.live & ~b.in_reset & (b.virtual > config.distance).all(axis=1)
+        finished = b.live & ~b.in_reset & (b.virtual > self.config.distance).all(axis=1)
         if finished.any():
             b.live[finished] = False
-            b.end_time[finished] = step * config.dt
-    return _results(b, step * config.dt)
+            b.end_time[finished] = self.steps * self.config.dt
+
+    def results(self) -> list[TrialResult]:
+        """Each trial's metrics, in seed order (unfinished trials as they stand)."""
+        return _results(self.batch, self.steps * self.config.dt)
 
 
 def _walk(b: Batch, m: Method, moving: BoolArray) -> None:
@@ -106,8 +138,10 @@ def _walk(b: Batch, m: Method, moving: BoolArray) -> None:
         gain = b.gain
         s = w.adv / gain
         b.px, b.py, h2 = move_on_arc(b.px, b.py, b.ph, s, b.kappa)
-        b.ph = h2 + w.rot
-        b.injected += np.abs(b.kappa * s)
+        # An own turn under rotation gain g_r (virtual / physical) turns 1 / g_r as far.
+        physical_turn = w.rot / b.rot_gain
+        b.ph = h2 + physical_turn
+        b.injected += np.abs(b.kappa * s) + np.abs(physical_turn - w.rot)
     b.vx, b.vy, b.vh = move_virtual(b.vx, b.vy, b.vh, w)
     b.virtual += w.adv
     b.physical += s
@@ -122,11 +156,17 @@ def _new_waypoints_and_segments(b: Batch, m: Method, w: WalkStep) -> None:
     for i, j in zip(*np.nonzero(w.reached), strict=True):
         b.new_target(int(i), int(j))
     if isinstance(m, PlanningMethod):
+        for i, j in zip(*np.nonzero(w.reached), strict=True):
+            b.rot_gain[i, j] = _rotation_gain(b, m.turn_start(b, int(i), int(j)))
         k_hi = 1.0 / b.params.min_radius
         for i, j in zip(*np.nonzero(w.started), strict=True):
             kk, gg = m.segment_start(b, int(i), int(j))
             b.kappa[i, j] = float(np.clip(kk, -k_hi, k_hi))
             b.gain[i, j] = float(np.clip(gg, b.params.gain_t_min, b.params.gain_t_max))
+
+
+def _rotation_gain(b: Batch, g: float) -> float:
+    return float(np.clip(g, b.params.gain_r_min, b.params.gain_r_max))
 
 
 def _start_common_resets(b: Batch, m: Method, moving: BoolArray) -> None:
@@ -166,12 +206,18 @@ def _turn_for_resets(b: Batch, m: Method) -> None:
     if not over.any():
         return
     ts = np.nonzero(over)[0]
-    b.phase[ts] = b.saved_phase[ts]
+    # The authors' SeparateSpace_Resetter folds a pending own turn into the reset: a user
+    # caught turning toward their waypoint walks off facing it virtually and along the
+    # reset heading physically, so the gains planned for that heading apply.
+    turning = b.saved_phase[ts] == TURN
+    if turning.any():
+        tt, jj = ts[np.nonzero(turning)[0]], np.nonzero(turning)[1]
+        b.vh[tt, jj] = np.arctan2(b.ty[tt, jj] - b.vy[tt, jj], b.tx[tt, jj] - b.vx[tt, jj])
+    b.phase[ts] = WALK
     b.in_reset[ts] = False
     if isinstance(m, PlanningMethod):
-        walk = b.phase[ts] == WALK
-        b.kappa[ts] = np.where(walk, b.next_kappa[ts], b.kappa[ts])
-        b.gain[ts] = np.where(walk, b.next_gain[ts], b.gain[ts])
+        b.kappa[ts] = b.next_kappa[ts]
+        b.gain[ts] = b.next_gain[ts]
 
 
 def _results(b: Batch, elapsed: float) -> list[TrialResult]:

@@ -169,9 +169,15 @@ class Walker:
         return float(self._v[0, 0]), float(self._v[1, 0]), float(self._v[2, 0])
 
     def step(
-        self, target: tuple[float, float], dt: float, curvature: float, translation_gain: float
+        self,
+        target: tuple[float, float],
+        dt: float,
+        curvature: float,
+        translation_gain: float,
+        rotation_gain: float = 1.0,
     ) -> bool:
-        """Turn toward ``target`` or walk to it with the given gains; True once reached."""
+        """Turn toward ``target`` or walk to it with the given gains (a turn of ``r``
+        virtually is one of ``r / rotation_gain`` physically); True once reached."""
         vx, vy, vh = self._v
         w = plan_step(
             self._phase, vx, vy, vh, np.array([target[0]]), np.array([target[1]]),
@@ -180,7 +186,7 @@ class Walker:
         px, py, h2 = move_on_arc(
             self._p[0], self._p[1], self._p[2], w.adv / translation_gain, np.array([curvature])
         )
-        self._p = np.stack([px, py, h2 + w.rot])
+        self._p = np.stack([px, py, h2 + w.rot / rotation_gain])
         self._v = np.stack(move_virtual(vx, vy, vh, w))
         finish_step(self._phase, w)
         return bool(w.reached[0])

@@ -73,3 +73,30 @@ def test_bots_in_three_rooms_play_fairly_and_survive_a_drop(tmp_path: Path) -> N
     # The dropped bot came back with its reconnect token; the others kept playing.
     assert bots[1].stats.drops == 1 and bots[1].stats.reconnects == 1
     assert all(b.stats.drops == 0 for b in (bots[0], bots[2]))
+
+
+def test_bots_in_a_fairwalk_room_turn_under_planned_rotation_gains(tmp_path: Path) -> None:
+    with live_server(tmp_path, reset_timeout=8.0) as server:
+
+        async def scenario() -> list[Bot]:
+            spaces = [await new_space(server.http, w, d) for w, d in ((2.5, 2.5), (4.0, 4.0))]
+            room = await new_room(server.http, max_players=2, method="fairwalk")
+            bots = [Bot(server.http, room, sp, name=f"bot{i}", rate=60, seed=i, record=True)
+                    for i, sp in enumerate(spaces)]  # fmt: skip
+            for b in bots:
+                await b.join()
+            await asyncio.wait_for(asyncio.gather(*(b.run(6.0) for b in bots)), 30)
+            return bots
+
+        bots = asyncio.run(scenario())
+
+    gains = [g for b in bots for g in b.stats.rotation_gains]
+    planned = [g for g in gains if g != 1.0]
+    assert planned, gains  # turns toward new targets got a rotation gain
+    assert all(0.8 - 1e-9 <= g <= 1.49 + 1e-9 for g in gains)
+    for bot in bots:
+        assert not bot.stats.failed and sum(bot.stats.errors.values()) == 0, bot.stats.errors
+        assert bot.space is not None
+        room = bot.space.walkable
+        assert all(room.covers(shapely.Point(s.px, s.py)) for s in bot.samples)
+    assert "gains" in set().union(*(validate_server_frames(b.frames) for b in bots))

@@ -11,6 +11,7 @@ import pytest
 from experiments.configs import Configuration
 from experiments.report import (
     CSV_HEADER,
+    readme_table,
     statistics,
     summarise,
     trial_rows,
@@ -65,9 +66,47 @@ def test_summary_and_report_say_what_the_trials_say(tmp_path: Path) -> None:
     assert text.count("| reference (R2G) |") == 1 and "| the paper's method |" in text
 
 
+def test_fairwalk_is_tested_against_every_method_and_its_ratio_reported(tmp_path: Path) -> None:
+    configs = [Configuration("A-2", "A", (SQUARE, SQUARE))]
+    resets = {"none": (20, 21, 22, 23, 24), "s2c": (18, 19, 20, 21, 22),
+              "thomas-apf": (9, 10, 11, 12, 13), "bottleneck": (10, 11, 12, 13, 14),
+              "fairwalk": (5, 6, 7, 8, 9)}  # fmt: skip
+    methods = list(resets)
+    results = [JobResult("A-2", m, [_trial(r) for r in v], 1.0) for m, v in resets.items()]
+    (entry,) = summarise(configs, methods, results)["configurations"]
+    # Four comparisons each way, Bonferroni: p multiplied by four (and capped at one).
+    assert set(entry["mannwhitney_p_fairwalk"]) == {"none", "s2c", "thomas-apf", "bottleneck"}
+    assert set(entry["mannwhitney_p"]) == {"none", "s2c", "thomas-apf", "fairwalk"}
+    o = entry["ordering"]
+    assert o["fairwalk_ratio"] == pytest.approx(7 / 11)  # against thomas-apf, the best other
+    assert o["beats_apfs"] is False  # thomas-apf has the lower median
+    # Five trials a side cannot reach p < 0.01 after four comparisons: no claim is made.
+    assert o["paper_holds"] is False and o["fairwalk_lowest"] is False
+    summary = {"configurations": [entry]}
+    path = tmp_path / "report.md"
+    write_markdown(path, summary, methods, "fairwalk sim", 3.0, None)
+    text = path.read_text()
+    assert "## Where the paper's ordering holds" in text
+    assert "| A-2 | **no** | **no** | **no** | 0.636 |" in text
+    # Rows in groups: the paper's method, FairWalk's, the paper's baselines, APFs, reference.
+    rows = [line.split(" | ")[0][2:] for line in text.splitlines() if line.startswith("| ")]
+    assert rows[-5:] == ["bottleneck", "fairwalk", "s2c", "thomas-apf", "none"]
+    assert readme_table(summary, methods)[2] == "| A-2 | 12 | **7** | 20 | 11 | 22 |"
+
+
+def test_readme_table_is_the_committed_runs() -> None:
+    import json
+
+    summary = json.loads((COMMITTED / "summary.json").read_text())
+    methods = list(summary["configurations"][0]["methods"])
+    table = "\n".join(readme_table(summary, methods))
+    assert table in (Path(__file__).parent.parent / "README.md").read_text()
+
+
 def test_identical_groups_have_no_difference() -> None:
     out = statistics({"a": [3, 3, 3], "bottleneck": [3, 3, 3]})
     assert out["kruskal_p"] is None and out["mannwhitney_p"] == {"a": 1.0}
+    assert out["mannwhitney_p_fairwalk"] == {}  # fairwalk did not run
 
 
 def test_the_csv_holds_one_row_per_trial(tmp_path: Path) -> None:

@@ -12,7 +12,15 @@ from rdw_core.params import ControllerParams
 from rdw_core.skeleton import SkeletonTable
 from rdw_core.space import PhysicalSpace
 from server.errors import RoomError
-from server.room.effects import Close, DecideReset, DecideSegment, Effect, Log, Send
+from server.room.effects import (
+    Close,
+    DecideReset,
+    DecideSegment,
+    DecideTurn,
+    Effect,
+    Log,
+    Send,
+)
 from server.room.messages import Encoded
 from server.room.protocol import Ping, Pose, ResetDone, Target, parse_client_message
 from server.room.room import Room
@@ -37,6 +45,7 @@ class Harness:
         self.closed: list[Close] = []
         self.seq: dict[str, int] = {}
         self.decide = True  # run the room's decisions (off: the test hands them in)
+        self.turns: list[DecideTurn] = []
 
     def run(self, effects: list[Effect]) -> None:
         for eff in effects:
@@ -55,6 +64,10 @@ class Harness:
             elif isinstance(eff, DecideSegment):
                 d = eff.run()
                 self.run(self.room.apply_segment_decision(eff.player_id, eff.segment, d, self.now))
+            elif isinstance(eff, DecideTurn):
+                self.turns.append(eff)
+                if self.decide:
+                    self.run(self.room.apply_turn_decision(eff.player_id, eff.turn, eff.run()))
 
     def join(self, pid: str, table: SkeletonTable) -> None:
         self.run(self.room.reserve_seat(pid, pid, "sp", table, self.now))
@@ -220,6 +233,33 @@ def test_segment_start_is_detected_and_gets_gains() -> None:
     assert gains["segment"] == 1
     assert abs(gains["curvature"]) <= 1 / P.min_radius + 1e-12
     assert P.gain_t_min <= gains["translation"] <= P.gain_t_max
+
+
+def test_a_fairwalk_room_plans_each_turn_toward_a_new_target_once() -> None:
+    h = Harness(method="fairwalk")
+    h.join("a", SMALL)
+    # Near the x = 3 wall facing it: a target behind is a half turn, which the rotation
+    # gain stretches or shrinks to face the room's long way across.
+    h.run(h.room.handle("a", Target(type="target", x=-4.0, y=0.0), h.now))
+    h.pose("a", (2.4, 1.0, 0.0), (0.0, 0.0, 0.0))
+    h.pose("a", (2.4, 1.0, 0.0), (0.0, 0.0, 0.0))
+    assert len(h.turns) == 1  # asked once per target, not once per pose
+    gains = h.last("a", "gains")
+    assert P.gain_r_min <= gains["rotation"] <= P.gain_r_max and gains["rotation"] != 1.0
+    assert gains["curvature"] == 0.0 and gains["translation"] == 1.0
+    # A decision that arrives after the next target changed is dropped.
+    h.decide = False
+    h.run(h.room.handle("a", Target(type="target", x=0.0, y=4.0), h.now))
+    h.pose("a", (2.4, 1.0, 0.0), (0.0, 0.0, 0.0))
+    stale = h.turns[-1]
+    h.run(h.room.handle("a", Target(type="target", x=0.0, y=-4.0), h.now))
+    assert h.room.apply_turn_decision("a", stale.turn, 1.3) == []
+    # The paper's method asks for none.
+    plain = Harness(method="bottleneck")
+    plain.join("a", SMALL)
+    plain.run(plain.room.handle("a", Target(type="target", x=-4.0, y=0.0), plain.now))
+    plain.pose("a", (2.4, 1.0, 0.0), (0.0, 0.0, 0.0))
+    assert plain.turns == []
 
 
 def test_random_target_mode_hands_out_targets_and_refuses_client_targets() -> None:

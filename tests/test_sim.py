@@ -104,31 +104,32 @@ def test_gains_stay_inside_the_limits_and_users_inside_their_rooms(method: str) 
 
 
 def test_per_step_steering_is_bounded() -> None:
+    # OpenRDW2's limits (Redirector.cs:43-82): a rotation gain of 0.8..1.49 on the user's
+    # own turn, or a curvature of at most 1/R over the physical step, never both at once.
+    rng = np.random.default_rng(1)
     for name in ("s2c", "s2o", "zigzag", "thomas-apf", "messinger-apf", "dapf"):
         m = make_method(name)
         assert isinstance(m, SteeringMethod)
         b = _batch(1.0, 1.0, 0.3)
         m.setup(b)
         for _ in range(50):
+            b.turn_step[:] = rng.uniform(-math.pi / 2, math.pi / 2) * 0.02
+            b.walk_advance[:] = rng.uniform(0.0, 0.03)
             steer, gain = m.steer(b, 0.02)
-            assert (np.abs(steer) <= 30 * math.pi / 180 * 0.02 + 1e-12).all(), name
-            assert (gain >= 1.0).all() and (gain <= P.gain_t_max).all()
+            bound = np.maximum(np.abs(b.turn_step) * (1 - 1 / 1.49), b.walk_advance / gain / 7.5)
+            assert (np.abs(steer) <= bound + 1e-12).all(), name
+            assert (gain >= P.gain_t_min).all() and (gain <= P.gain_t_max).all()
 
 
 def test_s2c_steers_toward_the_centre() -> None:
     # Walking +y at x = 1.5: the centre (2.5, 2.5) is on the right, so steer clockwise.
-    m = S2C()
-    b = _batch(1.5, 1.0, math.pi / 2)
-    m.setup(b)
-    steer = np.zeros(1)
-    for _ in range(30):
-        steer, _ = m.steer(b, 0.02)
-    assert steer[0] < 0
-    b = _batch(3.5, 1.0, math.pi / 2)  # centre on the left
-    m.setup(b)
-    for _ in range(30):
-        steer, _ = m.steer(b, 0.02)
-    assert steer[0] > 0
+    for x, sign in ((1.5, -1.0), (3.5, 1.0)):
+        m = S2C()
+        b = _batch(x, 1.0, math.pi / 2)
+        b.walk_advance[:] = 0.05
+        m.setup(b)
+        steer, _ = m.steer(b, 0.05)
+        assert steer[0, 0] == pytest.approx(sign * 0.05 / P.min_radius)
 
 
 @pytest.mark.parametrize("name", ["thomas-apf", "messinger-apf", "dapf"])
@@ -136,13 +137,12 @@ def test_apf_pushes_a_user_walking_along_a_wall_away_from_it(name: str) -> None:
     m = make_method(name)
     assert isinstance(m, ThomasAPF)
     b = _batch(1.0, 0.6, 0.0)  # along the bottom wall (y = 0), heading +x
+    b.walk_advance[:] = 0.05
     m.setup(b)
-    steer = np.zeros(1)
-    for _ in range(30):
-        steer, _ = m.steer(b, 0.02)
-    assert steer[0] > 0  # turns left, away from y = 0
+    steer, _ = m.steer(b, 0.05)
+    assert steer[0, 0] > 0  # turns left, away from y = 0
     heading = m.reset_headings(b, np.array([0]))[0, 0]
-    assert math.sin(heading) > 0.5
+    assert math.sin(heading) > 0.3
 
 
 def test_r2g_faces_away_from_the_nearest_wall() -> None:

@@ -48,6 +48,7 @@ class BotStats:
     failed: bool = False
     reset_received: dict[int, float] = field(default_factory=dict)  # reset_id -> monotonic
     segments: list[int] = field(default_factory=list)
+    rotation_gains: list[float] = field(default_factory=list)  # from every gains message
     peers_seen: set[str] = field(default_factory=set)  # other players in world snapshots
     worlds: int = 0
 
@@ -99,6 +100,7 @@ class Bot:
         self.target_mode = "client"
         self.curvature = 0.0
         self.translation = 1.0
+        self.rotation = 1.0
         self.reset: dict[str, Any] | None = None
         self.reset_reported = False
         self.clock_offset = 0.0
@@ -228,6 +230,8 @@ class Bot:
         if kind == "gains":
             self.curvature = float(msg["curvature"])
             self.translation = float(msg["translation"])
+            self.rotation = float(msg.get("rotation", 1.0))
+            self.stats.rotation_gains.append(self.rotation)
             self.stats.segments.append(int(msg["segment"]))
         elif kind == "reset":
             rid = int(msg["reset_id"])
@@ -285,7 +289,7 @@ class Bot:
                     json.dumps({"type": "target", "x": self.target[0], "y": self.target[1]})
                 )
             if self.target is not None and w.step(
-                self.target, dt, self.curvature, self.translation
+                self.target, dt, self.curvature, self.translation, self.rotation
             ):
                 self.target = None
         (px, py, ph), (vx, vy, vh) = w.physical, w.virtual

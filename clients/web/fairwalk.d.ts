@@ -108,7 +108,8 @@ export class Body {
   constructor(px: number, py: number, heading: number);
   px: number; py: number; ph: number; vx: number; vy: number; vh: number;
   walk(distance: number, curvature: number, gain: number): void;
-  turn(angle: number): void;
+  /** Turn physically by `angle`; the virtual view turns `rotation` (virtual / physical) times as far. */
+  turn(angle: number, rotation?: number): void;
   physical(): Pose2D;
   virtual(): Pose2D;
 }

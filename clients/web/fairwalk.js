@@ -157,7 +157,8 @@ export class Body {
       this.ph = h2;
     }
   }
-  turn(angle) { this.ph += angle; this.vh += angle; }
+  // A physical turn; the virtual one is ``rotation`` (virtual / physical) times as far.
+  turn(angle, rotation = 1) { this.ph += angle; this.vh += angle * rotation; }
   // Headings go out wrapped to [-pi, pi] (the server takes radians within a turn).
   physical() { return { x: this.px, y: this.py, heading: angleDiff(this.ph, 0) }; }
   virtual() { return { x: this.vx, y: this.vy, heading: angleDiff(this.vh, 0) }; }

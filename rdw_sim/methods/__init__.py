@@ -6,6 +6,8 @@ from rdw_sim.errors import UnknownMethodError
 from rdw_sim.methods.apf import DAPF, MessingerAPF, ThomasAPF
 from rdw_sim.methods.base import Method, PlanningMethod, SteeringMethod
 from rdw_sim.methods.bottleneck import Bottleneck
+from rdw_sim.methods.fairwalk import FairWalk
+from rdw_sim.methods.srl import SRL
 from rdw_sim.methods.steer_to import S2C, S2O, ZigZag
 
 _CLASSES: dict[str, type[Method]] = {
@@ -16,7 +18,9 @@ _CLASSES: dict[str, type[Method]] = {
     "thomas-apf": ThomasAPF,
     "messinger-apf": MessingerAPF,
     "dapf": DAPF,
+    "srl": SRL,
     "bottleneck": Bottleneck,
+    "fairwalk": FairWalk,
 }
 METHODS = tuple(_CLASSES)
 

@@ -16,7 +16,7 @@ import numpy.typing as npt
 
 from rdw_core.params import FloatArray
 from rdw_sim.batch import Batch
-from rdw_sim.methods.forces import reset_to_gradient
+from rdw_sim.methods.forces import r2g_headings, rooms_of, thomas_force
 
 IndexArray = npt.NDArray[np.intp]
 
@@ -31,20 +31,34 @@ class Method:
 
 
 class SteeringMethod(Method):
-    """Gains recomputed every step. This base applies none and resets to the gradient."""
+    """Gains recomputed every step, as OpenRDW2's redirectors recompute them every frame.
+
+    This base is OpenRDW2's NullRedirector (NullRedirector.cs:6-13: g_t = 1, g_r = 1, no
+    curvature) with the R2G resetter, which a redirector without a force of its own feeds
+    Thomas's (R2G_Resetter.cs:36-41, 146-198). Subclasses with a force override
+    :meth:`force`, which R2G then faces (R2G_Resetter.cs:31-35, ``totalForce``).
+    """
 
     name = "none"
 
     def setup(self, batch: Batch) -> None:
-        self.prev_steer = np.zeros(batch.shape)
+        self.rooms = rooms_of(batch.geo)
 
     def steer(self, batch: Batch, dt: float) -> tuple[FloatArray, FloatArray]:
         """Per-step physical rotation ``(T, n)`` (rad) and translation gain ``(T, n)``."""
         return np.zeros(batch.shape), np.ones(batch.shape)
 
+    def force(self, batch: Batch, x: FloatArray, y: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """The unit force direction R2G faces at points ``(..., n)``."""
+        return thomas_force(self.rooms, x, y)
+
     def reset_headings(self, batch: Batch, trials: IndexArray) -> FloatArray:
-        """Headings ``(len(trials), n)`` every user of those trials turns to."""
-        return reset_to_gradient(batch, trials)
+        """Headings ``(len(trials), n)`` every user of those trials turns to: R2G."""
+        x, y = batch.px[trials], batch.py[trials]
+        fx, fy = self.force(batch, x, y)
+        return r2g_headings(
+            self.rooms, fx, fy, x, y, batch.ph[trials], batch.due[trials], batch.params.buffer
+        )
 
 
 class PlanningMethod(Method):

@@ -55,6 +55,21 @@ class DecideSegment:
 
 
 @dataclass(frozen=True)
+class DecideTurn:
+    """Ask the room's method for the rotation gain of a player's turn toward new target
+    number ``turn`` (off the event loop); the result goes to ``Room.apply_turn_decision``."""
+
+    player_id: str
+    turn: int
+    user: UserState
+    virtual_turn: float
+    method: RoomMethod
+
+    def run(self) -> float:
+        return self.method.on_turn_start(self.user, self.virtual_turn)
+
+
+@dataclass(frozen=True)
 class Close:
     """Close a player's connection."""
 
@@ -63,4 +78,4 @@ class Close:
     reason: str
 
 
-Effect = Send | Log | DecideReset | DecideSegment | Close
+Effect = Send | Log | DecideReset | DecideSegment | DecideTurn | Close

@@ -112,6 +112,7 @@ def _attach(room: RoomState, player: Player, now: float, *, rejoin: bool) -> lis
         if player.target is None:
             # The first target, so the first walk segment (and its gains) can start.
             player.target = random_turn_target(room.rng, *player.motion.virt)
+            player.turn += 1
             effects.append(Log("target", pid, {"target": list(player.target)}))
         effects.append(Send((pid,), views.target(player)))
     if player.phase is Phase.WALKING:

@@ -16,7 +16,7 @@ from rdw_core.controller import Decision
 from rdw_sim.walker import random_turn_target
 from server.errors import ErrorCode, ProtocolError
 from server.room import resets, views
-from server.room.effects import DecideSegment, Effect, Log, Send
+from server.room.effects import DecideSegment, DecideTurn, Effect, Log, Send
 from server.room.plausibility import Verdict, judge
 from server.room.protocol import Pose
 from server.room.state import Phase, Player, RoomState
@@ -82,7 +82,32 @@ def on_pose(room: RoomState, player: Player, pose: Pose, now: float) -> list[Eff
         effects += resets.start(room, player, now)
     elif player.phase is Phase.IDLE and _starts_segment(room, player):
         effects += _start_segment(room, player, now)
+    elif player.phase is Phase.IDLE and player.turn_asked != player.turn:
+        effects += _plan_turn(room, player)
     return effects
+
+
+def _plan_turn(room: RoomState, player: Player) -> list[Effect]:
+    """Ask for the rotation gain of the turn toward a new target, once per target, from
+    the first pose the player sends while standing (methods that plan turns only)."""
+    player.turn_asked = player.turn
+    if not room.method.plans_turns or player.target is None:
+        return []
+    vx, vy, vh = player.motion.virt
+    bearing = math.atan2(player.target[1] - vy, player.target[0] - vx)
+    turn = math.remainder(bearing - vh, 2 * math.pi)
+    return [DecideTurn(player.player_id, player.turn, player.user_state(), turn, room.method)]
+
+
+def apply_turn_decision(room: RoomState, player_id: str, turn: int, gain: float) -> list[Effect]:
+    player = room.players.get(player_id)
+    if player is None or player.turn != turn or player.phase is not Phase.IDLE:
+        return []  # a new target, a segment or a reset came first
+    lo, hi = room.params.gain_r_min, room.params.gain_r_max
+    s = player.segment
+    s.curvature, s.translation, s.rotation = 0.0, 1.0, min(hi, max(lo, gain))
+    msg = views.gains(player)
+    return [Send((player_id,), msg), Log("gains", player_id, msg.model_dump())]
 
 
 def _track_physical(player: Player, phys: tuple[float, float, float], dt: float) -> None:
@@ -152,6 +177,7 @@ def apply_segment_decision(
     s = player.segment
     s.curvature = decision.curvature
     s.translation = decision.translation_gain
+    s.rotation = 1.0
     s.destination = decision.destination
     msg = views.gains(player)
     return [Send((player_id,), msg), Log("gains", player_id, msg.model_dump())]
@@ -170,6 +196,7 @@ def _check_target(room: RoomState, player: Player, now: float) -> list[Effect]:
     player.target = None
     if room.target_mode == "random":
         player.target = random_turn_target(room.rng, vx, vy, vh)
+        player.turn += 1
         effects.append(Send((player.player_id,), views.target(player)))
         effects.append(Log("target", player.player_id, {"target": list(player.target)}))
     return effects
@@ -181,6 +208,7 @@ def on_target(
     if room.target_mode != "client":
         raise ProtocolError(ErrorCode.TARGET_NOT_ALLOWED, "this room sets targets itself")
     player.target = target
+    player.turn += 1
     if player.phase is Phase.WALKING:
         resets.end_segment(room, player, now)
     return [Log("target", player.player_id, {"target": list(target)})]

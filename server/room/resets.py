@@ -222,6 +222,7 @@ def _walk_on(p: Player, reset_id: int, now: float) -> list[Effect]:
     s.distance = 0.0
     s.curvature = d.curvature if d else 0.0
     s.translation = d.translation_gain if d else 1.0
+    s.rotation = 1.0
     msg = views.gains(p)
     return [Send((p.player_id,), msg), Log("gains", p.player_id, msg.model_dump())]
 

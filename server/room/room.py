@@ -122,6 +122,14 @@ class Room:
     def end_reservation(self) -> None:
         self.state.reserving -= 1
 
+    def wants_turn(self, player_id: str, turn: int) -> bool:
+        """Whether a turn decision would still be used (no new target, segment or reset)."""
+        p = self.state.players.get(player_id)
+        return p is not None and p.turn == turn and p.phase is Phase.IDLE
+
+    def apply_turn_decision(self, player_id: str, turn: int, gain: float) -> list[Effect]:
+        return motion.apply_turn_decision(self.state, player_id, turn, gain)
+
     def wants_segment(self, player_id: str, segment: int) -> bool:
         """Whether a segment decision would still be used (not superseded meanwhile)."""
         p = self.state.players.get(player_id)

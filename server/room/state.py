@@ -89,6 +89,7 @@ class Segment:
     number: int = 0
     curvature: float = 0.0
     translation: float = 1.0
+    rotation: float = 1.0  # for the turn toward the next target (method fairwalk)
     started: float = 0.0
     distance: float = 0.0
     pending: Decision | None = None  # gains decided at a reset, applied at resume
@@ -108,6 +109,8 @@ class Player:
     dropped_at: float | None = None
     rtt: float = 0.1
     target: tuple[float, float] | None = None
+    turn: int = 0  # how many targets this player has been given
+    turn_asked: int = 0  # the latest of them whose turn gain was asked for
     motion: Motion = field(default_factory=Motion)
     segment: Segment = field(default_factory=Segment)
     virtual_distance: float = 0.0

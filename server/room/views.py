@@ -29,7 +29,9 @@ def params_dict(p: ControllerParams) -> dict[str, Any]:
 
 def gains(p: Player) -> Gains:
     s = p.segment
-    return Gains(segment=s.number, curvature=s.curvature, translation=s.translation)
+    return Gains(
+        segment=s.number, curvature=s.curvature, translation=s.translation, rotation=s.rotation
+    )
 
 
 def target(p: Player) -> Target:

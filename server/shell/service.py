@@ -25,7 +25,15 @@ from rdw_core.params import ControllerParams
 from rdw_core.skeleton import SkeletonTable, build_cost, table_key
 from rdw_core.space import PhysicalSpace
 from server.errors import CloseCode, ErrorCode, RoomError
-from server.room.effects import Close, DecideReset, DecideSegment, Effect, Log, Send
+from server.room.effects import (
+    Close,
+    DecideReset,
+    DecideSegment,
+    DecideTurn,
+    Effect,
+    Log,
+    Send,
+)
 from server.room.messages import Error, encode
 from server.room.room import Room
 from server.room.state import RoomConfig
@@ -359,6 +367,8 @@ class Service:
                     self._spawn(live, self._decide_reset(live, eff))
                 case DecideSegment():
                     self._spawn(live, self._decide_segment(live, eff))
+                case DecideTurn():
+                    self._spawn(live, self._decide_turn(live, eff))
                 case Close(player_id=pid, code=code):
                     conn = live.conns.pop(pid, None)
                     if conn is not None:
@@ -434,27 +444,44 @@ class Service:
 
     async def _decide_segment(self, live: LiveRoom, eff: DecideSegment) -> None:
         room = live.room
-        if live.segments_waiting >= MAX_SEGMENTS_WAITING:
-            return  # a flood of segment starts: this one keeps the gains it has
-        live.segments_waiting += 1
-        call = self._in_lane(
+        decision = await self._decide_gains(
             live,
             "segment",
-            workers.decide_segment,
-            room.method,
-            room.params,
-            UserSpec.of(eff.user),
-            wanted=lambda: room.wants_segment(eff.player_id, eff.segment),
+            (workers.decide_segment, room.method, room.params, UserSpec.of(eff.user)),
+            lambda: room.wants_segment(eff.player_id, eff.segment),
         )
-        try:
-            decision = await self._settle(room.room_id, asyncio.ensure_future(call))
-        finally:
-            live.segments_waiting -= 1
         if decision is not None:
             self.dispatch(
                 live,
                 room.apply_segment_decision(eff.player_id, eff.segment, decision, self.now()),
             )
+
+    async def _decide_turn(self, live: LiveRoom, eff: DecideTurn) -> None:
+        room = live.room
+        call = (workers.decide_turn, room.method, room.params, UserSpec.of(eff.user))
+        gain = await self._decide_gains(
+            live,
+            "turn",
+            (*call, eff.virtual_turn),
+            lambda: room.wants_turn(eff.player_id, eff.turn),
+        )
+        if gain is not None:
+            self.dispatch(live, room.apply_turn_decision(eff.player_id, eff.turn, gain))
+
+    async def _decide_gains(
+        self, live: LiveRoom, kind: str, call: tuple[Any, ...], wanted: Callable[[], bool]
+    ) -> Any:
+        """A segment's or a turn's gains from a worker, or None: skipped when the room has
+        too many waiting (a flood of segment starts or targets: the player keeps the gains
+        they have), no longer wanted, or failed."""
+        if live.segments_waiting >= MAX_SEGMENTS_WAITING:
+            return None
+        live.segments_waiting += 1
+        try:
+            lane = self._in_lane(live, kind, *call, wanted=wanted)
+            return await self._settle(live.room.room_id, asyncio.ensure_future(lane))
+        finally:
+            live.segments_waiting -= 1
 
     @staticmethod
     async def _settle(room_id: str, call: asyncio.Future[Any]) -> Any:

@@ -73,6 +73,12 @@ def decide_segment(method: str, params: ControllerParams, user: UserSpec) -> Dec
     return _method(method, params).on_segment_start(_user(user, params))
 
 
+def decide_turn(
+    method: str, params: ControllerParams, user: UserSpec, virtual_turn: float
+) -> float:
+    return _method(method, params).on_turn_start(_user(user, params), virtual_turn)
+
+
 def build_table(layout: dict[str, Any], params: ControllerParams) -> tuple[bytes, float]:
     """Build a space's table; returns its bytes and the seconds the build took."""
     space = PhysicalSpace.from_dict(layout, buffer=params.buffer)

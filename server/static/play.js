@@ -85,7 +85,7 @@ function desktopLoop() {
     }
     drawArrow(body.ph);
   } else {
-    body.turn(turn * TURN * dt);
+    body.turn(turn * TURN * dt, gains.rotation ?? 1);
     if (held("arrowup", "w")) {
       aimAhead();
       body.walk(WALK * dt, gains.curvature, gains.translation);
@@ -171,6 +171,8 @@ $("enter-vr").onclick = async () => {
     if (prev && !reset) {
       const dx = phys.x - prev.x, dy = phys.y - prev.y, dist = Math.hypot(dx, dy);
       offset.angle -= gains.curvature * dist;
+      // A rotation gain (fairwalk rooms, while turning to a target) scales the yaw change.
+      offset.angle += ((gains.rotation ?? 1) - 1) * angleDiff(phys.heading, prev.heading);
       const c = Math.cos(offset.angle), s = Math.sin(offset.angle), g = gains.translation;
       offset.x += (c * dx - s * dy) * g; offset.y += (s * dx + c * dy) * g;
     }
