@@ -4,7 +4,7 @@ BIN := $(VENV)/bin
 RUN_STAMP := $(VENV)/.run-installed
 TEST_STAMP := $(VENV)/.test-installed
 
-.PHONY: run test browser bench clean
+.PHONY: run test browser redis bench clean
 
 # Browser tests drive Debian's Chromium (Playwright with executable_path: no download).
 SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
@@ -12,13 +12,14 @@ SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 $(VENV)/bin/python:
 	$(PYTHON) -m venv $(VENV)
 
-# The service alone needs only the package; the checks add the dev and experiment extras.
+# The service alone needs only the package; the checks add the dev, experiment and cluster
+# extras.
 $(RUN_STAMP): pyproject.toml $(VENV)/bin/python
 	$(BIN)/python -m pip install --quiet -e .
 	touch $(RUN_STAMP)
 
 $(TEST_STAMP): pyproject.toml $(VENV)/bin/python
-	$(BIN)/python -m pip install --quiet -e '.[dev,experiments]'
+	$(BIN)/python -m pip install --quiet -e '.[dev,experiments,cluster]'
 	touch $(TEST_STAMP) $(RUN_STAMP)
 
 run: $(RUN_STAMP)
@@ -28,6 +29,11 @@ browser: clients/web/node_modules/.installed
 	@command -v chromium >/dev/null 2>&1 || { $(SUDO) apt-get update -qq && \
 		$(SUDO) DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends chromium; }
 
+# The cluster tests start Debian's Redis server on loopback themselves.
+redis:
+	@command -v redis-server >/dev/null 2>&1 || { $(SUDO) apt-get update -qq && \
+		$(SUDO) DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends redis-server; }
+
 # IWER (Meta's WebXR emulation runtime) for the emulated-headset test, pinned by the lock.
 clients/web/node_modules/.installed: clients/web/package.json clients/web/package-lock.json
 	@command -v npm >/dev/null 2>&1 || { $(SUDO) apt-get update -qq && \
@@ -35,7 +41,7 @@ clients/web/node_modules/.installed: clients/web/package.json clients/web/packag
 	npm ci --prefix clients/web --no-audit --no-fund --silent
 	touch $@
 
-test: $(TEST_STAMP) browser
+test: $(TEST_STAMP) browser redis
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 	# mypy checks beside the suite, whose four workers mostly wait on sockets and clocks:

@@ -10,6 +10,8 @@ from typing import Any
 
 from clients.errors import HttpError, UnreachableError
 
+MAX_REDIRECTS = 3
+
 
 def request(
     method: str,
@@ -19,6 +21,7 @@ def request(
     headers: dict[str, str] | None = None,
     timeout: float = 10.0,
     raw: bytes | None = None,
+    hops: int = 0,
 ) -> tuple[int, Any]:
     """``(status, body)``; the body is parsed JSON, or text where it is not JSON. ``raw``
     sends bytes exactly as given instead of ``body`` encoded as JSON."""
@@ -33,6 +36,13 @@ def request(
         with urllib.request.urlopen(req, timeout=timeout) as r:
             raw, status = r.read(), r.status
     except urllib.error.HTTPError as exc:
+        location = exc.headers.get("Location")
+        if exc.code in (307, 308) and location and hops < MAX_REDIRECTS:
+            # A room on another process of a cluster: the same request, there (urllib
+            # follows a 307 only for GET).
+            return request(
+                method, location, body, headers=headers, timeout=timeout, raw=raw, hops=hops + 1
+            )
         raw, status = exc.read(), exc.code
     except (urllib.error.URLError, OSError) as exc:  # refused, unresolvable, timed out
         raise UnreachableError(url, getattr(exc, "reason", exc)) from None

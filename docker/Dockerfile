@@ -10,7 +10,7 @@ COPY rdw_sim ./rdw_sim
 COPY experiments ./experiments
 COPY server ./server
 COPY clients ./clients
-RUN pip install --no-cache-dir . \
+RUN pip install --no-cache-dir ".[cluster]" \
     && useradd --system --uid 10001 --home-dir /data fairwalk \
     && mkdir -p /data && chown fairwalk /data
 USER fairwalk

@@ -76,7 +76,8 @@ def ordering(entry: dict[str, Any]) -> dict[str, Any]:
     others = [m for m in ms if m != "fairwalk"]
     if "fairwalk" in ms and others:
         best = min(ms[m]["mean"] for m in others)
-        out["fairwalk_ratio"] = ms["fairwalk"]["mean"] / best
+        if best > 0:  # a method with no resets at all leaves nothing to compare against
+            out["fairwalk_ratio"] = ms["fairwalk"]["mean"] / best
     return out
 
 
@@ -278,7 +279,7 @@ def ordering_section(summary: dict[str, Any]) -> list[str]:
     for c in configs:
         o = c["ordering"]
         r = o["fairwalk_ratio"]
-        if r is not None:
+        if r is not None and r > 0:
             ratios.append(r)
         lines.append(
             f"| {c['name']} | {_mark(o['paper_holds'])} | {_mark(o['beats_apfs'])} | "

@@ -33,6 +33,9 @@ class JobResult:
     wall_time: float
 
 
+PLANNING = ("bottleneck", "fairwalk")
+
+
 def trial_seeds(seed: int, config_index: int, trials: int) -> list[np.random.SeedSequence]:
     per_config = children(seed, config_index + 1)[config_index]
     return children(per_config, trials)
@@ -72,10 +75,11 @@ def run_sweep(
         for c, i in zip(configs, where, strict=True)
         for m in methods
     ]
-    # Longest first (more users, the paper's method) so the last worker is not left alone.
+    # Longest first (more users; the planning methods call the controller at every reset)
+    # so the last worker is not left alone.
     order = sorted(
         range(len(jobs)),
-        key=lambda k: -(jobs[k][0].users * (3 if jobs[k][2] == "bottleneck" else 1)),
+        key=lambda k: -(jobs[k][0].users * (4 if jobs[k][2] in PLANNING else 1)),
     )
     results: dict[int, JobResult] = {}
     t0 = time.perf_counter()
@@ -108,6 +112,10 @@ def _on_dask(address: str, jobs: list[Any], order: list[int]) -> Iterator[tuple[
     except (OSError, TimeoutError) as exc:
         raise SchedulerError(f"cannot reach the Dask scheduler at {address}: {exc}") from None
     with client:
+        try:
+            client.wait_for_workers(1, timeout=30)
+        except TimeoutError:
+            raise SchedulerError(f"the Dask scheduler at {address} has no workers") from None
         futures = {
             client.submit(_job, jobs[k], pure=False, priority=len(order) - rank): k
             for rank, k in enumerate(order)

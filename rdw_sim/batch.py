@@ -33,10 +33,16 @@ class SimConfig:
     max_time: float = 7200.0  # simulated seconds before a trial is cut off
 
 
+# The longest step, as a share of the reset buffer, that a simulation takes.
+STEP_SHARE = 0.9
+
+
 def fitting_dt(buffer: float, max_speed: float, gain_t_min: float, preferred: float) -> float:
     """``preferred``, or the largest step (to the millisecond) whose walk stays under 90 %
     of the reset buffer: a user must not cross the buffer, and the wall, in one step."""
-    limit = 0.9 * buffer * gain_t_min / max_speed
+    if buffer <= 0:
+        return preferred  # no buffer to keep: the trigger fires once a user is outside
+    limit = STEP_SHARE * buffer * gain_t_min / max_speed
     return preferred if preferred <= limit else max(1e-3, math.floor(limit * 1000) / 1000)
 
 
@@ -66,11 +72,11 @@ class Batch:
         )
         top = float(self.speed.max())
         step = top * config.dt / params.gain_t_min
-        if step >= params.buffer:
+        if params.buffer > 0 and step > STEP_SHARE * params.buffer:
             fits = fitting_dt(params.buffer, top, params.gain_t_min, config.dt)
             raise InvalidSetupError(
-                f"a step of {step:.3f} m (dt {config.dt} s) crosses the {params.buffer} m reset "
-                f"buffer; use dt <= {fits}"
+                f"a step of {step:.3f} m (dt {config.dt} s) is more than {STEP_SHARE:.0%} of "
+                f"the {params.buffer} m reset buffer; use dt <= {fits}"
             )
         self.rngs = [[np_random(s) for s in children(seq, n)] for seq in seeds]
         self.px = np.zeros(self.shape)

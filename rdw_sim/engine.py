@@ -149,6 +149,9 @@ def _walk(b: Batch, m: Method, moving: BoolArray) -> None:
     b.step_distance = s
     b.turn_step = w.rot
     finish_step(b.phase, w)
+    # A planned rotation gain is for the turn toward a new waypoint only: not for the
+    # small turns that correct a drift on the way (plan_step sends drifted walkers back).
+    b.rot_gain[w.started] = 1.0
     _new_waypoints_and_segments(b, m, w)
 
 
@@ -208,11 +211,14 @@ def _turn_for_resets(b: Batch, m: Method) -> None:
     ts = np.nonzero(over)[0]
     # The authors' SeparateSpace_Resetter folds a pending own turn into the reset: a user
     # caught turning toward their waypoint walks off facing it virtually and along the
-    # reset heading physically, so the gains planned for that heading apply.
+    # reset heading physically, so the gains planned for that heading apply. Done for
+    # every method alike, so none is charged a turn the others skip (OpenRDW2's
+    # R2G_Resetter, which the baselines use there, leaves the turn to finish after it).
     turning = b.saved_phase[ts] == TURN
     if turning.any():
         tt, jj = ts[np.nonzero(turning)[0]], np.nonzero(turning)[1]
         b.vh[tt, jj] = np.arctan2(b.ty[tt, jj] - b.vy[tt, jj], b.tx[tt, jj] - b.vx[tt, jj])
+        b.rot_gain[tt, jj] = 1.0
     b.phase[ts] = WALK
     b.in_reset[ts] = False
     if isinstance(m, PlanningMethod):

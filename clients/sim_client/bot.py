@@ -22,7 +22,7 @@ import websockets
 from websockets.asyncio.client import ClientConnection
 
 from clients.errors import ClientError, JoinRefusedError
-from clients.http import call
+from clients.http import call, request
 from rdw_core.space import PhysicalSpace
 from rdw_sim.seeding import np_random
 from rdw_sim.walker import Walker, random_start, random_turn_target
@@ -51,6 +51,8 @@ class BotStats:
     rotation_gains: list[float] = field(default_factory=list)  # from every gains message
     peers_seen: set[str] = field(default_factory=set)  # other players in world snapshots
     worlds: int = 0
+    room_gone: str | None = None  # why the room cannot be rejoined, as the service said
+    room_gone_at: float | None = None  # monotonic time the bot learnt it
 
 
 @dataclass
@@ -202,6 +204,25 @@ class Bot:
                 return True
             except (OSError, ClientError, TimeoutError, websockets.WebSocketException):
                 delay = min(5.0, delay * 2)
+            if await self._room_gone():
+                return False
+        return False
+
+    async def _room_gone(self) -> bool:
+        """Ask the service (through the address joined, any process of a cluster) whether
+        the room still exists; a closed or interrupted one ends the reconnecting."""
+        try:
+            status, body = await asyncio.to_thread(
+                request, "GET", f"{self.server}/v1/rooms/{self.room_id}", timeout=2.0
+            )
+        except ClientError:
+            return False  # the service is unreachable too: keep trying
+        code = body.get("code") if isinstance(body, dict) else None
+        state = body.get("state") if isinstance(body, dict) and status == 200 else None
+        why = code if status in (404, 410, 503) and code else state
+        if why in ("room_interrupted", "not_found", "closed", "interrupted"):
+            self.stats.room_gone, self.stats.room_gone_at = str(why), time.monotonic()
+            return True
         return False
 
     async def kill_connection(self) -> None:

@@ -177,7 +177,7 @@ class SRL(SteeringMethod):
         self.history = np.zeros((t, n, HISTORY, 3))
         self.steps = 0  # the decision clock: steer calls so far
         self.gains = np.tile(map_actions(np.zeros(3), batch.params), (t, n, 1))
-        self.was_resetting = np.zeros(t, dtype=bool)
+        self.resets_seen = np.zeros(t, dtype=np.int64)  # common resets begun, per trial
         self.restart(batch, np.ones((t, n), dtype=bool))
 
     def states(self, batch: Batch) -> FloatArray:
@@ -201,8 +201,9 @@ class SRL(SteeringMethod):
     def observations(self, batch: Batch) -> FloatArray:
         """What a decision now sees, ``(T, n, 30)``: the history (restarted for trials whose
         reset has ended since the last step) with the current state appended."""
-        ended = self.was_resetting & ~batch.in_reset
-        self.was_resetting = batch.in_reset.copy()
+        # A reset has ended since: one began (even one that began and ended in a step).
+        ended = (batch.common != self.resets_seen) & ~batch.in_reset
+        self.resets_seen = np.where(batch.in_reset, self.resets_seen, batch.common)
         if ended.any():
             self.restart(batch, np.broadcast_to(ended[:, None], batch.shape))
         seen = np.concatenate([self.history[:, :, 1:], self.states(batch)[:, :, None]], axis=2)

@@ -92,7 +92,8 @@ class NoRedirection:
         rooms = rooms_of(_geometry(user.space, self.params.buffer))
         x, y, h = np.array([[user.x]]), np.array([[user.y]]), np.array([[user.heading]])
         fx, fy = thomas_force(rooms, x, y)
-        due = np.ones((1, 1), dtype=bool)  # at a reset, check the wall normal for everyone
+        # R2G checks the wall normal for whoever is within the buffer (R2G_Resetter.cs:46-48).
+        due = np.zeros((1, 1), dtype=bool)
         return float(r2g_headings(rooms, fx, fy, x, y, h, due, self.params.buffer)[0, 0])
 
     @staticmethod

@@ -165,7 +165,12 @@ def _start_segment(room: RoomState, player: Player, now: float) -> list[Effect]:
     s.number += 1
     s.started = now
     s.distance = 0.0
-    return [DecideSegment(player.player_id, s.number, player.user_state(), room.method)]
+    effects: list[Effect] = []
+    if s.rotation != 1.0:  # the turn's rotation gain ends with the turn
+        s.rotation = 1.0
+        effects.append(Send((player.player_id,), views.gains(player)))
+    effects.append(DecideSegment(player.player_id, s.number, player.user_state(), room.method))
+    return effects
 
 
 def apply_segment_decision(

@@ -11,7 +11,7 @@ from fastapi.middleware.cors import CORSMiddleware
 from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.middleware.trustedhost import TrustedHostMiddleware
 
-from server.shell import problems, routes_pages, routes_rooms, routes_spaces
+from server.shell import problems, routes_cluster, routes_pages, routes_rooms, routes_spaces
 from server.shell.deps import parse_keys
 from server.shell.service import Service
 from server.shell.settings import Settings
@@ -61,5 +61,6 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(routes_pages.router)
     app.include_router(routes_spaces.router)
     app.include_router(routes_rooms.router)
+    app.include_router(routes_cluster.router)
     routes_pages.mount_static(app)
     return app

@@ -11,7 +11,7 @@ from typing import Annotated, Any, Literal
 
 import orjson
 from fastapi import APIRouter, HTTPException, Query, Request, Response, WebSocket
-from fastapi.responses import StreamingResponse
+from fastapi.responses import RedirectResponse, StreamingResponse
 from pydantic import BaseModel, ConfigDict, Field
 
 from rdw_core.errors import RdwError
@@ -28,6 +28,7 @@ from server.shell.deps import (
     origin_allowed,
 )
 from server.shell.problems import ApiError
+from server.shell.routes_cluster import elsewhere
 from server.shell.routes_spaces import refused
 from server.shell.service import BuildRefusedError
 from server.shell.session import player_session, spectate
@@ -125,8 +126,24 @@ class SeatOut(BaseModel):
     expires_in: float = Field(examples=[15.0], description="seconds the token stays valid")
 
 
-@router.post("", status_code=201)
-async def create_room(body: RoomIn, svc: ServiceDep, caller: WriterDep) -> RoomView:
+@router.post(
+    "",
+    status_code=201,
+    response_model=RoomView,
+    responses={307: {"description": "a less loaded process of the cluster makes it"}},
+)
+async def create_room(
+    body: RoomIn,
+    svc: ServiceDep,
+    caller: WriterDep,
+    here: Annotated[bool, Query(include_in_schema=False)] = False,
+) -> RoomView | RedirectResponse:
+    if svc.cluster is not None and not here:
+        # In a cluster the room goes to the least-loaded process; the one it is sent to
+        # makes it (``here``), so two processes with stale loads never bounce it around.
+        node = await svc.cluster.least_loaded()
+        if node.node_id != svc.cluster.node_id:
+            return RedirectResponse(f"{node.http_url}/v1/rooms?here=true", status_code=307)
     try:
         params = ControllerParams(**body.params.model_dump())
         svc.check_room_quota(caller.key)
@@ -178,23 +195,38 @@ async def list_rooms(
     return out
 
 
-@router.get("/{room_id}")
-async def get_room(room_id: str, svc: ServiceDep, _: ReaderDep) -> RoomView:
+@router.get(
+    "/{room_id}",
+    response_model=RoomView,
+    responses={307: {"description": "the room is on another process"}},
+)
+async def get_room(room_id: str, svc: ServiceDep, _: ReaderDep) -> RoomView | RedirectResponse:
     live = svc.rooms.get(room_id)
     if live is not None:
         return RoomView.model_validate(finite(live.room.snapshot()))
+    moved = await elsewhere(svc, room_id, f"/v1/rooms/{room_id}")
+    if moved is not None:
+        return moved
     row = await asyncio.to_thread(svc.store.room, room_id)
     if row is None:
         raise HTTPException(404, f"no room {room_id}")
     return RoomView.model_validate(row)
 
 
-@router.post("/{room_id}/seats", status_code=201)
+@router.post(
+    "/{room_id}/seats",
+    status_code=201,
+    response_model=SeatOut,
+    responses={307: {"description": "the room is on another process: ask it there"}},
+)
 async def reserve_seat(
     room_id: str, body: SeatIn, request: Request, svc: ServiceDep, _: WriterDep
-) -> SeatOut:
+) -> SeatOut | RedirectResponse:
     live = svc.rooms.get(room_id)
     if live is None:
+        moved = await elsewhere(svc, room_id, f"/v1/rooms/{room_id}/seats")
+        if moved is not None:
+            return moved
         raise HTTPException(404, f"no live room {room_id}")
     live.room.begin_reservation()
     try:

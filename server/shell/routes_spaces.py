@@ -174,6 +174,10 @@ async def create_space(layout: LayoutIn, svc: ServiceDep, _: WriterDep) -> Space
         space_id, space.name, space.to_dict(), table.to_bytes(), table.key, info, time.time()
     )
     await asyncio.wrap_future(stored)
+    if svc.cluster is not None:
+        row = await asyncio.to_thread(svc.store.space, space_id)
+        if row is not None:
+            await svc.cluster.share_space(row)
     return SpaceOut.model_validate({"id": space_id, "name": space.name, **info})
 
 

@@ -39,6 +39,7 @@ from server.room.room import Room
 from server.room.state import RoomConfig
 from server.room.tokens import SeatSigner
 from server.shell import logs, workers
+from server.shell.cluster import Cluster
 from server.shell.connection import Connection
 from server.shell.metrics import Metrics
 from server.shell.pools import PoolClosedError, PoolFullError, WorkerPool
@@ -111,6 +112,7 @@ class Service:
         self._ticker: asyncio.Task[None] | None = None
         self._syncer: asyncio.Task[None] | None = None
         self._draining = False
+        self.cluster: Cluster | None = None
         self.interrupted_at_start = self.store.mark_interrupted(self.now())
 
     def now(self) -> float:
@@ -120,6 +122,17 @@ class Service:
     # -- life cycle ----------------------------------------------------------------------
 
     async def start(self) -> None:
+        s = self.settings
+        if s.redis_url:
+            http_url = (s.public_url or f"http://{s.host}:{s.port}").rstrip("/")
+            self.cluster = Cluster(
+                s.redis_url,
+                s.node_id or "node-" + secrets.token_hex(4),
+                http_url,
+                "ws" + http_url.removeprefix("http"),
+                lambda: (list(self.rooms), sum(len(r.room.players) for r in self.rooms.values())),
+            )
+            await self.cluster.start()
         self.decisions.warm()
         self._ticker = asyncio.create_task(self._tick_loop(), name="fairwalk-tick")
         self._syncer = asyncio.create_task(self._sync_loop(), name="fairwalk-world")
@@ -156,6 +169,8 @@ class Service:
                 task.cancel()
         await self.decisions.join()
         await self.builds.join()
+        if self.cluster is not None:
+            await self.cluster.stop()
         await asyncio.to_thread(self.store.close)
 
     async def _tick_loop(self) -> None:
@@ -174,6 +189,8 @@ class Service:
                 if live.room.closed:  # closed itself (empty past its time to live)
                     self.rooms.pop(live.room.room_id, None)
                     self.store.set_room_state(live.room.room_id, "closed", now)
+                    if self.cluster is not None:
+                        await self.cluster.forget(live.room.room_id)
 
     async def _sync_loop(self) -> None:
         """The shared world's clock: each room sends its snapshots when they are due."""
@@ -194,6 +211,13 @@ class Service:
     async def space_of(self, space_id: str, params: ControllerParams) -> tuple[Any, PhysicalSpace]:
         """A stored space's row and geometry (read and validated off the event loop)."""
         row = await asyncio.to_thread(self.store.space, space_id)
+        if row is None and self.cluster is not None:
+            row = await self.cluster.shared_space(space_id)
+            if row is not None:  # stored by another process: kept here from now on
+                await asyncio.wrap_future(self.store.put_space(
+                    row["id"], row["name"], row["layout"], row["table"], row["table_key"],
+                    row["info"], row["created"], if_absent=True,
+                ))  # fmt: skip
         if row is None:
             raise RoomError(f"no space {space_id}")
         space = await asyncio.to_thread(
@@ -317,6 +341,8 @@ class Service:
         self._log(live, Log("room_created", None, {**config, "seed": seed}), now)
         # Stored before the 201 goes out: a list read right after it finds the room.
         await asyncio.wrap_future(self.store.put_room(room_id, config, "live", now))
+        if self.cluster is not None:
+            await self.cluster.place(room_id)
         return live
 
     def check_room_quota(self, owner: str | None) -> None:
@@ -336,6 +362,8 @@ class Service:
         now = self.now()
         self.dispatch(live, live.room.close(now))
         await asyncio.wrap_future(self.store.set_room_state(room_id, "closed", now))
+        if self.cluster is not None:
+            await self.cluster.forget(room_id)
 
     # -- effects -------------------------------------------------------------------------
 

@@ -34,6 +34,8 @@ class Settings(BaseSettings):
     insecure: bool = _f(False, "serve a non-loopback address with no keys")
     cors_origins: Words = _f((), "browser origins allowed besides the service's own pages")
     public_url: str | None = _f(None, "base of `ws_url` in seat replies (else the request's)")
+    redis_url: str | None = _f(None, "Redis of a cluster of processes; none: this one alone")
+    node_id: str | None = _f(None, "this process's name in the cluster (default: random)")
     max_rooms: int = _f(256, "live rooms at most", ge=1)
     max_rooms_per_key: int = _f(64, "live rooms per API key at most", ge=1)
     max_spectators: int = _f(8, "spectators per room at most", ge=0)

@@ -148,7 +148,12 @@ class Store:
         key: str,
         info: dict[str, Any],
         created: float,
+        *,
+        if_absent: bool = False,
     ) -> Future[Any]:
+        """Store a space; ``if_absent`` keeps one already there (a copy from the cluster
+        that two requests fetched at once)."""
+        verb = "INSERT OR IGNORE" if if_absent else "INSERT"
         row = (
             space_id,
             name,
@@ -159,7 +164,7 @@ class Store:
             created,
         )
         return self.submit(
-            lambda conn: conn.execute("INSERT INTO spaces VALUES (?, ?, ?, ?, ?, ?, ?)", row)
+            lambda conn: conn.execute(f"{verb} INTO spaces VALUES (?, ?, ?, ?, ?, ?, ?)", row)
         )
 
     def put_table(self, key: str, layout: dict[str, Any], table: bytes) -> Future[Any]:

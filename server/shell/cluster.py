@@ -1,0 +1,187 @@
+"""This process's place in a cluster of ``fairwalk serve`` processes, kept in Redis.
+
+As Colyseus keeps its presence in Redis: every process writes its own entry (its URLs and
+load) under a key that expires, and renews it each heartbeat, so a process that dies
+(even by kill -9) drops out of the directory within ``ttl`` seconds. Where each room
+lives is a Redis hash, room -> process; a room whose process has no live entry is
+interrupted. Any process can answer for the whole cluster from these keys.
+
+Spaces are shared the same way: a process that stores a space also writes it (layout and
+table) to Redis, and a process asked for a space it does not have reads it from there and
+keeps a copy in its own store, so a table built once is used everywhere.
+
+Keys (prefix ``fairwalk:``): ``node:<id>`` a JSON entry with a TTL; ``rooms`` a hash of
+room id -> node id; ``space:<id>`` a stored space as JSON (its table in base64).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import base64
+import contextlib
+import json
+import logging
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+from typing import Any
+
+log = logging.getLogger("fairwalk.cluster")
+
+PREFIX = "fairwalk:"
+ROOMS = PREFIX + "rooms"
+
+
+@dataclass(frozen=True)
+class Node:
+    """One process's directory entry."""
+
+    node_id: str
+    http_url: str
+    ws_url: str
+    rooms: int
+    players: int
+
+    @property
+    def load(self) -> tuple[int, int]:
+        """What placement compares: players first, then rooms."""
+        return self.players, self.rooms
+
+
+class Cluster:
+    """Membership of the cluster at ``url`` (``redis://host:port/db``) as ``node_id``.
+
+    ``local`` returns this process's room ids and its player count; each heartbeat
+    writes the entry and squares the room hash with them, so a placement lost while Redis
+    was away comes back, and a room closed meanwhile goes.
+    """
+
+    def __init__(
+        self,
+        url: str,
+        node_id: str,
+        http_url: str,
+        ws_url: str,
+        local: Callable[[], tuple[list[str], int]],
+        *,
+        heartbeat: float = 1.0,
+        ttl: float = 3.0,
+    ) -> None:
+        import redis.asyncio
+
+        self.redis = redis.asyncio.from_url(url, decode_responses=True)
+        self.url = url
+        self.node_id = node_id
+        self.http_url = http_url
+        self.ws_url = ws_url
+        self.local = local
+        self.heartbeat = heartbeat
+        self.ttl = ttl
+        self._beating: asyncio.Task[None] | None = None
+
+    async def start(self) -> None:
+        """Join: the first entry is written before the service takes requests."""
+        await self._beat()
+        self._beating = asyncio.create_task(self._beat_loop(), name="fairwalk-heartbeat")
+
+    async def stop(self) -> None:
+        """Leave: this process's entry goes at once (its rooms read as interrupted)."""
+        if self._beating is not None:
+            self._beating.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await self._beating
+        with contextlib.suppress(Exception):
+            await self.redis.delete(self._key(self.node_id))
+        await self.redis.aclose()
+
+    def entry(self) -> Node:
+        rooms, players = self.local()
+        return Node(self.node_id, self.http_url, self.ws_url, len(rooms), players)
+
+    async def _beat(self) -> None:
+        rooms, _ = self.local()
+        value = json.dumps(asdict(self.entry()))
+        await self.redis.set(self._key(self.node_id), value, px=int(self.ttl * 1000))
+        placed = await self.redis.hgetall(ROOMS)
+        gone = [r for r, n in placed.items() if n == self.node_id and r not in set(rooms)]
+        missing = [r for r in rooms if placed.get(r) != self.node_id]
+        if gone:
+            await self.redis.hdel(ROOMS, *gone)
+        if missing:
+            await self.redis.hset(ROOMS, items=[x for r in missing for x in (r, self.node_id)])
+
+    async def _beat_loop(self) -> None:
+        while True:
+            await asyncio.sleep(self.heartbeat)
+            try:
+                await self._beat()
+            except Exception as exc:  # Redis away for a moment: try again next beat
+                log.warning("cluster heartbeat failed: %s", exc)
+
+    @staticmethod
+    def _key(node_id: str) -> str:
+        return f"{PREFIX}node:{node_id}"
+
+    # -- the directory -------------------------------------------------------------------
+
+    async def nodes(self) -> list[Node]:
+        """The live processes, by node id."""
+        keys = sorted([k async for k in self.redis.scan_iter(match=self._key("*"))])
+        values = await self.redis.mget(keys) if keys else []
+        return [Node(**json.loads(v)) for v in values if v is not None]
+
+    async def least_loaded(self) -> Node:
+        """Where a new room goes: the live process with the fewest players, then rooms
+        (this one when tied, so a lone process needs no hop)."""
+        live = await self.nodes()
+        me = self.entry()
+        return min([me, *(n for n in live if n.node_id != self.node_id)], key=lambda n: n.load)
+
+    async def place(self, room_id: str) -> None:
+        """Record a new room here at once (else the next heartbeat does)."""
+        try:
+            await self.redis.hset(ROOMS, room_id, self.node_id)
+        except Exception as exc:
+            log.warning("cluster: room %s not placed yet: %s", room_id, exc)
+
+    async def forget(self, room_id: str) -> None:
+        """Drop a closed room at once (else the next heartbeat does)."""
+        try:
+            await self.redis.hdel(ROOMS, room_id)
+        except Exception as exc:
+            log.warning("cluster: room %s not forgotten yet: %s", room_id, exc)
+
+    async def owner(self, room_id: str) -> tuple[str | None, Node | None]:
+        """The id of the process a room was placed on, and its entry if it is alive."""
+        node_id = await self.redis.hget(ROOMS, room_id)
+        if node_id is None:
+            return None, None
+        value = await self.redis.get(self._key(str(node_id)))
+        return str(node_id), Node(**json.loads(value)) if value is not None else None
+
+    async def rooms(self) -> list[dict[str, Any]]:
+        """Every placed room: its process and whether that process is alive."""
+        placed = await self.redis.hgetall(ROOMS)
+        live = {n.node_id for n in await self.nodes()}
+        return [
+            {"room_id": r, "node_id": n, "state": "live" if n in live else "interrupted"}
+            for r, n in sorted(placed.items())
+        ]
+
+    # -- spaces --------------------------------------------------------------------------
+
+    async def share_space(self, row: dict[str, Any]) -> None:
+        """Publish a stored space (a :meth:`Store.space` row) for the other processes."""
+        data = {**row, "table": base64.b64encode(row["table"]).decode()}
+        try:
+            await self.redis.set(f"{PREFIX}space:{row['id']}", json.dumps(data))
+        except Exception as exc:
+            log.warning("cluster: space %s not shared: %s", row["id"], exc)
+
+    async def shared_space(self, space_id: str) -> dict[str, Any] | None:
+        """A space another process stored, as a :meth:`Store.space` row, or None."""
+        value = await self.redis.get(f"{PREFIX}space:{space_id}")
+        if value is None:
+            return None
+        row: dict[str, Any] = json.loads(value)
+        row["table"] = base64.b64decode(row["table"])
+        return row

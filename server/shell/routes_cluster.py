@@ -1,0 +1,62 @@
+"""``/v1/cluster``: the processes of a cluster and where its rooms live (with ``--redis``);
+and where a room that lives on another process is to be found."""
+
+from __future__ import annotations
+
+from fastapi import APIRouter
+from fastapi.responses import RedirectResponse
+from pydantic import BaseModel, Field
+
+from server.shell.deps import ReaderDep, ServiceDep
+from server.shell.problems import ApiError
+from server.shell.service import Service
+
+router = APIRouter(prefix="/v1/cluster")
+
+
+class NodeOut(BaseModel):
+    node_id: str = Field(examples=["node-1a2b3c4d"])
+    http_url: str = Field(examples=["http://10.0.0.5:8000"])
+    ws_url: str = Field(examples=["ws://10.0.0.5:8000"])
+    rooms: int
+    players: int
+
+
+class PlacedRoom(BaseModel):
+    room_id: str
+    node_id: str
+    state: str = Field(description="`live`, or `interrupted` when its process is gone")
+
+
+class ClusterView(BaseModel):
+    node_id: str = Field(description="the process that answered")
+    nodes: list[NodeOut] = Field(description="the live processes")
+    rooms: list[PlacedRoom]
+
+
+@router.get("")
+async def cluster_view(svc: ServiceDep, _: ReaderDep) -> ClusterView:
+    if svc.cluster is None:
+        raise ApiError(404, "this service runs alone (no --redis)", "not_clustered")
+    nodes = await svc.cluster.nodes()
+    rooms = await svc.cluster.rooms()
+    return ClusterView(
+        node_id=svc.cluster.node_id,
+        nodes=[NodeOut(**vars(n)) for n in nodes],
+        rooms=[PlacedRoom(**r) for r in rooms],
+    )
+
+
+async def elsewhere(svc: Service, room_id: str, path: str) -> RedirectResponse | None:
+    """A 307 to the process that holds ``room_id``, or None if no other process has it;
+    a room whose process is gone is a 503 ``room_interrupted`` naming that process."""
+    if svc.cluster is None:
+        return None
+    node_id, node = await svc.cluster.owner(room_id)
+    if node_id is None or node_id == svc.cluster.node_id:
+        return None
+    if node is None:
+        raise ApiError(
+            503, f"room {room_id} was on process {node_id}, which is gone", "room_interrupted"
+        )
+    return RedirectResponse(f"{node.http_url}{path}", status_code=307)

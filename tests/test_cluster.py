@@ -1,0 +1,163 @@
+"""Two real ``fairwalk serve`` processes and a real Redis on loopback: the cluster's directory."""
+
+from __future__ import annotations
+
+import asyncio
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from clients.http import request
+from clients.sim_client.bot import Bot
+from tests.wsclient import new_space
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def wait_for_port(port: int, proc: subprocess.Popen[bytes], what: str) -> None:
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline:
+        if proc.poll() is not None:
+            raise RuntimeError(f"{what} exited with {proc.returncode}")
+        try:
+            with socket.create_connection(("127.0.0.1", port), timeout=0.2):
+                return
+        except OSError:
+            time.sleep(0.05)
+    raise RuntimeError(f"{what} did not open port {port}")
+
+
+@pytest.fixture
+def redis_url(tmp_path: Path) -> Iterator[str]:
+    server = shutil.which("redis-server")
+    assert server, "redis-server is missing: make test installs it (Debian's package)"
+    port = free_port()
+    proc = subprocess.Popen(
+        [server, "--port", str(port), "--bind", "127.0.0.1", "--save", "", "--appendonly",
+         "no", "--dir", str(tmp_path)],
+        stdout=subprocess.DEVNULL,
+    )  # fmt: skip
+    try:
+        wait_for_port(port, proc, "redis-server")
+        yield f"redis://127.0.0.1:{port}/0"
+    finally:
+        proc.terminate()
+        proc.wait(timeout=10)
+
+
+class Node:
+    """One ``fairwalk serve`` process of the cluster."""
+
+    def __init__(self, redis_url: str, data: Path, name: str) -> None:
+        self.port = free_port()
+        self.url = f"http://127.0.0.1:{self.port}"
+        env = {
+            **os.environ,
+            "PYTHONPATH": str(ROOT),
+            "FAIRWALK_REDIS_URL": redis_url,
+            "FAIRWALK_NODE_ID": name,
+            "FAIRWALK_DECISION_WORKERS": "1",
+        }
+        cmd = [sys.executable, "-m", "fairwalk", "serve", "--port", str(self.port),
+               "--data-dir", str(data), "--log-level", "warning"]  # fmt: skip
+        self.proc = subprocess.Popen(cmd, cwd=ROOT, env=env)
+        wait_for_port(self.port, self.proc, f"node {name}")
+
+    def get(self, path: str) -> tuple[int, Any]:
+        return request("GET", self.url + path)
+
+    def stop(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.terminate()
+            self.proc.wait(timeout=20)
+
+
+@pytest.fixture
+def nodes(redis_url: str, tmp_path: Path) -> Iterator[tuple[Node, Node]]:
+    a = Node(redis_url, tmp_path / "a", "node-a")
+    try:
+        b = Node(redis_url, tmp_path / "b", "node-b")
+    except Exception:
+        a.stop()
+        raise
+    try:
+        yield a, b
+    finally:
+        b.stop()
+        a.stop()
+
+
+def test_a_room_on_one_process_is_found_through_the_other_and_reported_when_it_dies(
+    nodes: tuple[Node, Node],
+) -> None:
+    a, b = nodes
+    status, view = a.get("/v1/cluster")
+    assert status == 200 and view["node_id"] == "node-a"
+    assert {n["node_id"] for n in view["nodes"]} == {"node-a", "node-b"}
+    # Rooms go to the least-loaded process: asked of A twice, the first stays on A (a tie
+    # goes to the process asked), the second goes to B (307, followed).
+    first = request("POST", a.url + "/v1/rooms", {"max_players": 1})[1]["id"]
+    status, room = request("POST", a.url + "/v1/rooms", {"max_players": 1})
+    assert status == 201
+    rid = room["id"]
+    status, placed = a.get("/v1/cluster")
+    assert {"room_id": first, "node_id": "node-a", "state": "live"} in placed["rooms"]
+    assert {"room_id": rid, "node_id": "node-b", "state": "live"} in placed["rooms"]
+    # A bot seated through A for the room on B: A sends it to B (307), whose ws_url the
+    # bot connects to, and it walks through resets there.
+    status, seen = a.get(f"/v1/rooms/{rid}")  # urllib follows the GET's 307
+    assert status == 200 and seen["id"] == rid
+
+    killed: list[float] = []
+
+    async def walk() -> Bot:
+        space = await new_space(a.url, 2.2, 2.2)  # stored through A, read by B from Redis
+        bot = Bot(a.url, rid, space, name="walker", rate=30, seed=1)
+        await bot.join()
+        playing = asyncio.create_task(bot.run(30.0))
+        while bot.stats.resumes < 1:  # walk through a reset
+            await asyncio.sleep(0.05)
+        # B killed -9 mid-play: the bot's reconnects fail, and A tells it the room is gone.
+        b.proc.send_signal(signal.SIGKILL)
+        killed.append(time.monotonic())
+        await asyncio.wait_for(playing, 25)
+        return bot
+
+    bot = asyncio.run(asyncio.wait_for(walk(), 40))
+    assert bot._ws_url.startswith(f"ws://127.0.0.1:{b.port}/")
+    assert bot.stats.resets >= 1 and bot.stats.resumes >= 1
+    assert bot.stats.room_gone == "room_interrupted" and bot.stats.room_gone_at is not None
+    assert bot.stats.room_gone_at - killed[0] < 5.0
+    b.proc.wait(timeout=10)
+
+    _, after = a.get("/v1/cluster")
+    assert {n["node_id"] for n in after["nodes"]} == {"node-a"}  # B's entry expired
+    assert {"room_id": rid, "node_id": "node-b", "state": "interrupted"} in after["rooms"]
+    assert {"room_id": first, "node_id": "node-a", "state": "live"} in after["rooms"]
+    assert a.get(f"/v1/rooms/{first}")[0] == 200  # rooms on A do not notice
+    status, problem = a.get(f"/v1/rooms/{rid}")
+    assert status == 503 and problem["code"] == "room_interrupted"
+    assert "node-b" in problem["detail"]
+
+
+def test_a_lone_service_says_it_is_not_clustered(tmp_path: Path) -> None:
+    from tests.live_server import live_server
+
+    with live_server(tmp_path) as server:
+        status, problem = request("GET", server.http + "/v1/cluster")
+    assert status == 404 and problem["code"] == "not_clustered"
