@@ -4,7 +4,12 @@
 The server runs as its own process pinned to core 0; the bots run in this process pinned
 to core 1. Each step runs rooms of 4 bots for 8 s. A step whose bots could not send 95 %
 of the poses they owe is client-bound: this process, not the server, was the limit.
-Run: .venv/bin/python bench/bench_load.py [--per-room 4] [--sync-hz 30]
+With ``--processes N`` the service is a cluster of N processes sharing a Redis started
+here (``fairwalk serve --redis URL --workers N``), rooms placed by the service on the
+least-loaded process, and nothing is pinned: on this 2-core machine the server processes
+and the bots share both cores, so the script also prints the servers' CPU per player at
+90 Hz and the number of players that CPU would allow on two whole cores.
+Run: .venv/bin/python bench/bench_load.py [--per-room 4] [--sync-hz 30] [--processes 2]
 (the shared world's relay: compare ``--per-room 6`` at ``--sync-hz 30`` and at 1).
 """
 
@@ -36,29 +41,62 @@ def cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
-def main(per_room: int, sync_hz: float) -> None:
-    if hasattr(os, "sched_setaffinity") and (os.cpu_count() or 1) > 1:
+def family_cpu_seconds(pid: int) -> float:
+    """:func:`cpu_seconds` of a process and of its direct children (the processes that
+    ``fairwalk serve --workers N`` starts)."""
+    total = cpu_seconds(pid)
+    try:
+        kids = Path(f"/proc/{pid}/task/{pid}/children").read_text().split()
+    except OSError:
+        kids = []
+    return total + sum(cpu_seconds(int(k)) for k in kids)
+
+
+def free_ports(n: int) -> int:
+    """The first of ``n`` free loopback ports in a row."""
+    while True:
+        with socket.socket() as probe:
+            probe.bind(("127.0.0.1", 0))
+            first = int(probe.getsockname()[1])
+        try:
+            for k in range(1, n):
+                with socket.socket() as s:
+                    s.bind(("127.0.0.1", first + k))
+            return first
+        except OSError:
+            continue
+
+
+def main(per_room: int, sync_hz: float, processes: int = 1) -> None:
+    pinned = processes == 1 and hasattr(os, "sched_setaffinity") and (os.cpu_count() or 1) > 1
+    if pinned:
         os.sched_setaffinity(0, {1})
-    with socket.socket() as probe:
-        probe.bind(("127.0.0.1", 0))
-        port = probe.getsockname()[1]
+    port = free_ports(processes)
     with tempfile.TemporaryDirectory() as data:
         env = {**os.environ, "FAIRWALK_DATA_DIR": data}
-        server = subprocess.Popen(
-            [sys.executable, "-m", "fairwalk", "serve", "--port", str(port)],
-            cwd=ROOT,
-            env=env,
-            stdout=subprocess.DEVNULL,
-        )
-        if hasattr(os, "sched_setaffinity") and (os.cpu_count() or 1) > 1:
+        cmd = [sys.executable, "-m", "fairwalk", "serve", "--port", str(port)]
+        redis = None
+        if processes > 1:
+            redis_port = free_ports(1)
+            redis = subprocess.Popen(
+                ["redis-server", "--port", str(redis_port), "--bind", "127.0.0.1", "--save", "",
+                 "--dir", data],
+                stdout=subprocess.DEVNULL,
+            )  # fmt: skip
+            time.sleep(0.3)
+            cmd += ["--redis", f"redis://127.0.0.1:{redis_port}/0", "--workers", str(processes)]
+        server = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.DEVNULL)
+        if pinned:
             os.sched_setaffinity(server.pid, {0})
         try:
-            for _ in range(100):
-                try:
-                    socket.create_connection(("127.0.0.1", port), timeout=0.2).close()
-                    break
-                except OSError:
-                    time.sleep(0.1)
+            for p in range(port, port + processes):
+                for _ in range(100):
+                    try:
+                        socket.create_connection(("127.0.0.1", p), timeout=0.2).close()
+                        break
+                    except OSError:
+                        time.sleep(0.1)
+            time.sleep(1.5 if processes > 1 else 0.0)  # every process's first heartbeat
             knee = 0
             for step in STEPS:
                 players = max(1, step // per_room) * per_room
@@ -70,11 +108,12 @@ def main(per_room: int, sync_hz: float) -> None:
                     rate=RATE,
                     duration=DURATION,
                 )
-                c0, s0, t0 = time.process_time(), cpu_seconds(server.pid), time.monotonic()
+                c0, s0, t0 = time.process_time(), family_cpu_seconds(server.pid), time.monotonic()
                 s = run_load(plan, live=False)
                 wall = time.monotonic() - t0
                 client_cpu = (time.process_time() - c0) / wall
-                server_cpu = (cpu_seconds(server.pid) - s0) / wall
+                server_cpu = (family_cpu_seconds(server.pid) - s0) / wall
+                per_player = server_cpu / players  # cores per player at 90 Hz
                 owed = players * RATE * DURATION
                 sent = s["poses_sent"] / owed
                 ok = s["ping_ms"]["p99"] < 20.0 and s["dropped"] == 0 and s["failed"] == 0
@@ -85,6 +124,8 @@ def main(per_room: int, sync_hz: float) -> None:
                     f"  ping p99 {s['ping_ms']['p99']:6.2f} ms  dropped {s['dropped']}"
                     f"  resets {s['resets']}  skew p99 {s['reset_skew_ms']['p99']:.2f} ms"
                     f"  cpu server {server_cpu:4.0%} bots {client_cpu:4.0%}"
+                    f"  server {per_player * 1e3:.2f} ms CPU per player-second"
+                    f" ({processes / per_player:,.0f} players on {processes} whole cores)"
                     f"  {'ok' if ok else 'over'}",
                     flush=True,
                 )
@@ -93,11 +134,15 @@ def main(per_room: int, sync_hz: float) -> None:
                 knee = players
             print(
                 f"knee: {knee} players at {RATE:g} Hz ({per_room} a room, world at "
-                f"{sync_hz:g} Hz) held with ping p99 < 20 ms and no drops"
+                f"{sync_hz:g} Hz, {processes} server process(es)) held with ping p99 < 20 ms "
+                "and no drops"
             )
         finally:
             server.terminate()
-            server.wait(15)
+            server.wait(30)
+            if redis is not None:
+                redis.terminate()
+                redis.wait(10)
 
 
 if __name__ == "__main__":
@@ -106,5 +151,6 @@ if __name__ == "__main__":
     parser = argparse.ArgumentParser()
     parser.add_argument("--per-room", type=int, default=PER_ROOM)
     parser.add_argument("--sync-hz", type=float, default=30.0)
+    parser.add_argument("--processes", type=int, default=1, help="server processes (Redis)")
     args = parser.parse_args()
-    main(args.per_room, args.sync_hz)
+    main(args.per_room, args.sync_hz, args.processes)

@@ -108,7 +108,7 @@ def _on_dask(address: str, jobs: list[Any], order: list[int]) -> Iterator[tuple[
     from distributed import Client, as_completed
 
     try:
-        client = Client(address, timeout="10s")  # type: ignore[no-untyped-call]
+        client = Client(address, timeout="5s")  # type: ignore[no-untyped-call]
     except (OSError, TimeoutError) as exc:
         raise SchedulerError(f"cannot reach the Dask scheduler at {address}: {exc}") from None
     with client:

@@ -6,6 +6,10 @@ import argparse
 import math
 import sys
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from server.shell.settings import Settings
 
 
 def _demo(_: argparse.Namespace) -> int:
@@ -56,6 +60,7 @@ def _serve(args: argparse.Namespace) -> int:
             insecure=args.insecure or None,
             log_level=args.log_level,
             log_format=args.log_format,
+            redis_url=args.redis,
         )
     except ValidationError as exc:
         err = exc.errors()[0]
@@ -74,7 +79,57 @@ def _serve(args: argparse.Namespace) -> int:
             )
             return 2
         print("open: no API keys are set, so every caller may create, seat and delete")
+    if args.workers > 1:
+        if not settings.redis_url:
+            print(
+                "fairwalk serve: --workers needs --redis (the processes share it)", file=sys.stderr
+            )
+            return 2
+        return _serve_many(settings, args.workers)
     make_server(settings).run()
+    return 0
+
+
+def _serve_many(settings: Settings, workers: int) -> int:
+    """This process serves on the port given; ``workers - 1`` more ``fairwalk serve``
+    processes on the ports after it, each with its own data folder, all in one cluster."""
+    import os
+    import signal
+    import subprocess
+
+    from server.shell.runner import make_server
+
+    base = settings.node_id or f"node-{settings.port}"
+    redis_url = str(settings.redis_url)
+    children = []
+    for i in range(1, workers):
+        port = settings.port + i
+        env = {
+            **os.environ,
+            "FAIRWALK_REDIS_URL": redis_url,
+            "FAIRWALK_NODE_ID": f"{base}-{i}",
+            "FAIRWALK_PUBLIC_URL": f"http://{settings.host}:{port}",
+        }
+        cmd = [sys.executable, "-m", "fairwalk", "serve", "--host", settings.host,
+               "--port", str(port), "--data-dir", str(settings.data_dir / f"node-{i}")]  # fmt: skip
+        cmd += ["--log-level", settings.log_level, "--log-format", settings.log_format]
+        if settings.insecure:
+            cmd.append("--insecure")
+        children.append(subprocess.Popen(cmd, env=env))
+        print(f"room process {i} on http://{settings.host}:{port}")
+    # uvicorn re-raises the signal that stopped it once it has shut down: exiting through
+    # Python (not the default handler) lets the children be stopped below.
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(0))
+    try:
+        make_server(settings.model_copy(update={"node_id": f"{base}-0"})).run()
+    finally:
+        for child in children:
+            child.terminate()
+        for child in children:
+            try:
+                child.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                child.kill()
     return 0
 
 
@@ -218,6 +273,18 @@ def build_parser() -> argparse.ArgumentParser:
         "--insecure",
         action="store_true",
         help="serve a non-loopback address with no API keys (anyone may do anything)",
+    )
+    serve.add_argument(
+        "--redis",
+        default=None,
+        metavar="URL",
+        help="join the cluster sharing this Redis (redis://host:port/db); none: run alone",
+    )
+    serve.add_argument(
+        "--workers",
+        type=int,
+        default=1,
+        help="room processes on this machine, on --port and the ports after it (needs --redis)",
     )
     serve.set_defaults(run=_serve)
     schema = sub.add_parser(

@@ -191,6 +191,10 @@ class Walker:
         finish_step(self._phase, w)
         return bool(w.reached[0])
 
+    def face_virtually(self, heading: float) -> None:
+        """Set the virtual heading (a reset that folds in the turn to the waypoint)."""
+        self._v[2] = heading
+
     def turn_physically(self, goal: float, max_turn: float) -> float:
         """Turn in place toward ``goal`` (the virtual pose stays); the angle left."""
         heading, left = turn_toward(self._p[2], np.array([goal]), max_turn)

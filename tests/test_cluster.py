@@ -161,3 +161,40 @@ def test_a_lone_service_says_it_is_not_clustered(tmp_path: Path) -> None:
     with live_server(tmp_path) as server:
         status, problem = request("GET", server.http + "/v1/cluster")
     assert status == 404 and problem["code"] == "not_clustered"
+
+
+def test_serve_workers_starts_one_cluster_of_processes_and_stops_them(
+    redis_url: str, tmp_path: Path
+) -> None:
+    port = free_port()
+    while True:  # two free ports in a row
+        with socket.socket() as probe:
+            try:
+                probe.bind(("127.0.0.1", port + 1))
+                break
+            except OSError:
+                port = free_port()
+    cmd = [sys.executable, "-m", "fairwalk", "serve", "--port", str(port), "--data-dir",
+           str(tmp_path), "--redis", redis_url, "--workers", "2",
+           "--log-level", "warning"]  # fmt: skip
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "FAIRWALK_DECISION_WORKERS": "1"}
+    proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.DEVNULL)
+    try:
+        wait_for_port(port, proc, "fairwalk serve --workers 2")
+        wait_for_port(port + 1, proc, "its second process")
+        deadline = time.monotonic() + 10
+        while True:
+            status, view = request("GET", f"http://127.0.0.1:{port}/v1/cluster")
+            ids = {n["node_id"] for n in view.get("nodes", [])} if status == 200 else set()
+            if len(ids) == 2 or time.monotonic() > deadline:
+                break
+            time.sleep(0.1)
+        assert ids == {f"node-{port}-0", f"node-{port}-1"}
+        urls = {n["http_url"] for n in view["nodes"]}
+        assert f"http://127.0.0.1:{port + 1}" in urls
+    finally:
+        proc.terminate()
+        proc.wait(timeout=30)
+    # The second process went with the first.
+    with pytest.raises(OSError), socket.create_connection(("127.0.0.1", port + 1), 0.5):
+        pass

@@ -49,13 +49,9 @@ def scheduler(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
             address = str(client.scheduler.address)
         yield address
     finally:
-        for p in reversed(procs):
-            p.terminate()
-        for p in reversed(procs):
-            try:
-                p.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                p.kill()
+        for p in reversed(procs):  # they keep nothing: no graceful close to wait for
+            p.kill()
+            p.wait(timeout=10)
 
 
 def _sweep(out: Path, *extra: str) -> bytes:

@@ -97,7 +97,7 @@ def test_fairwalk_is_tested_against_every_method_and_its_ratio_reported(tmp_path
 def test_readme_table_is_the_committed_runs() -> None:
     import json
 
-    summary = json.loads((COMMITTED / "summary.json").read_text())
+    summary = json.loads((COMMITTED.parent / "summary.json").read_text())
     methods = list(summary["configurations"][0]["methods"])
     table = "\n".join(readme_table(summary, methods))
     assert table in (Path(__file__).parent.parent / "README.md").read_text()

@@ -141,6 +141,21 @@ def test_a_wall_resets_everyone_and_all_resume_together() -> None:
     assert order == sorted(order)
 
 
+def test_a_turn_under_way_is_folded_into_the_reset() -> None:
+    h = Harness()
+    h.join("a", SMALL)
+    h.run(h.room.handle("a", Target(type="target", x=5.0, y=3.0), h.now))
+    walk_into_wall(h)  # virtually along +x: the target is 30 degrees or more off
+    reset = h.last("a", "reset")
+    vx, vy, _ = h.room.players["a"].motion.virt
+    assert reset["virtual_heading"] == pytest.approx(math.atan2(3.0 - vy, 5.0 - vx))
+    assert abs(reset["virtual_heading"]) > math.radians(20)
+    h.reset_done("a", reset["reset_id"])
+    assert "resume" in h.types("a")
+    # The server's own virtual pose walks off facing the target, as the player was told.
+    assert h.room.players["a"].motion.virt[2] == pytest.approx(reset["virtual_heading"])
+
+
 def test_a_player_who_drops_mid_reset_holds_nobody_and_is_told_on_return() -> None:
     h = Harness()
     h.join("a", SMALL)

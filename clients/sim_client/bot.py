@@ -267,6 +267,8 @@ class Bot:
             self.stats.peers_seen.update(p["player_id"] for p in msg["players"])
         elif kind == "resume":
             if self.reset is not None and msg["reset_id"] == self.reset["reset_id"]:
+                # The turn toward the target is folded into the reset: walk off facing it.
+                self.walker.face_virtually(float(self.reset["virtual_heading"]))
                 self.reset = None
             self.stats.resumes += 1
         elif kind == "target":

@@ -46,6 +46,8 @@ export interface Reset {
   type: "reset";
   reset_id: number;
   heading: number;
+  /** The virtual heading to walk off with after the resume (facing the target). */
+  virtual_heading: number;
   position: { x: number; y: number };
   cause: { player_id: string; reason: "boundary" };
   server_time: number;

@@ -119,6 +119,9 @@ class Reset(_Out):
     type: Literal["reset"] = "reset"
     reset_id: int
     heading: float
+    # The virtual heading to walk off with: toward the player's target, so a turn that
+    # was under way is folded into the reset (the authors' SeparateSpace_Resetter).
+    virtual_heading: float
     position: XY
     cause: ResetCause
     server_time: float

@@ -85,6 +85,7 @@ def apply_decisions(
         reset.messages[d.user_id] = Reset(
             reset_id=reset_id,
             heading=d.reset_heading if d.reset_heading is not None else h,
+            virtual_heading=walk_off_heading(player),
             position=XY(x=x, y=y),
             cause=cause,
             server_time=now,
@@ -205,17 +206,30 @@ def maybe_resume(room: RoomState, now: float, *, timed_out: bool = False) -> lis
     ]
     for p in room.players.values():
         if p.phase is Phase.RESETTING:
-            effects += _walk_on(p, reset.reset_id, now)
+            effects += _walk_on(p, reset.reset_id, reset.messages.get(p.player_id), now)
     return effects
 
 
-def _walk_on(p: Player, reset_id: int, now: float) -> list[Effect]:
-    """A player leaves the reset into a new segment with the gains decided for it."""
+def walk_off_heading(p: Player) -> float:
+    """The virtual heading a player leaves a reset with: facing their target (their own
+    turn toward it done during the reset), or as they stood when they have none."""
+    vx, vy, vh = p.motion.virt
+    if p.target is None:
+        return vh
+    return math.atan2(p.target[1] - vy, p.target[0] - vx)
+
+
+def _walk_on(p: Player, reset_id: int, sent: Reset | None, now: float) -> list[Effect]:
+    """A player leaves the reset into a new segment with the gains decided for it, facing
+    their target virtually (the reset message said so)."""
     # A player away during the resume is told on their return that they missed it.
     p.missed_reset = None if p.connected else reset_id
     p.excused = False
     s = p.segment
     d, s.pending = s.pending, None
+    if sent is not None:  # the server's frozen virtual pose turns as the player was told
+        vx, vy, _ = p.motion.virt
+        p.motion.virt = (vx, vy, sent.virtual_heading)
     p.phase = Phase.WALKING
     s.number += 1
     s.started = now

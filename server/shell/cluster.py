@@ -131,9 +131,14 @@ class Cluster:
 
     async def least_loaded(self) -> Node:
         """Where a new room goes: the live process with the fewest players, then rooms
-        (this one when tied, so a lone process needs no hop)."""
-        live = await self.nodes()
+        (this one when tied, so a lone process needs no hop; this one too when Redis
+        cannot be asked)."""
         me = self.entry()
+        try:
+            live = await self.nodes()
+        except Exception as exc:
+            log.warning("cluster: placing here, Redis did not answer: %s", exc)
+            return me
         return min([me, *(n for n in live if n.node_id != self.node_id)], key=lambda n: n.load)
 
     async def place(self, room_id: str) -> None:

@@ -3,6 +3,8 @@ and where a room that lives on another process is to be found."""
 
 from __future__ import annotations
 
+import logging
+
 from fastapi import APIRouter
 from fastapi.responses import RedirectResponse
 from pydantic import BaseModel, Field
@@ -10,6 +12,8 @@ from pydantic import BaseModel, Field
 from server.shell.deps import ReaderDep, ServiceDep
 from server.shell.problems import ApiError
 from server.shell.service import Service
+
+log = logging.getLogger("fairwalk.cluster")
 
 router = APIRouter(prefix="/v1/cluster")
 
@@ -38,8 +42,11 @@ class ClusterView(BaseModel):
 async def cluster_view(svc: ServiceDep, _: ReaderDep) -> ClusterView:
     if svc.cluster is None:
         raise ApiError(404, "this service runs alone (no --redis)", "not_clustered")
-    nodes = await svc.cluster.nodes()
-    rooms = await svc.cluster.rooms()
+    try:
+        nodes = await svc.cluster.nodes()
+        rooms = await svc.cluster.rooms()
+    except Exception as exc:
+        raise ApiError(503, f"Redis did not answer: {exc}", "cluster_unavailable") from None
     return ClusterView(
         node_id=svc.cluster.node_id,
         nodes=[NodeOut(**vars(n)) for n in nodes],
@@ -52,7 +59,11 @@ async def elsewhere(svc: Service, room_id: str, path: str) -> RedirectResponse |
     a room whose process is gone is a 503 ``room_interrupted`` naming that process."""
     if svc.cluster is None:
         return None
-    node_id, node = await svc.cluster.owner(room_id)
+    try:
+        node_id, node = await svc.cluster.owner(room_id)
+    except Exception as exc:  # Redis away: answer for this process alone
+        log.warning("cluster: where room %s lives is unknown: %s", room_id, exc)
+        return None
     if node_id is None or node_id == svc.cluster.node_id:
         return None
     if node is None:

@@ -25,7 +25,10 @@ client.on("reset", (m) => {
   $("reset-text").textContent = "Reset: stop and turn toward the arrow";
   $("reset-prompt").classList.add("visible");
 });
-client.on("resume", () => { reset = null; state.phase = "walking"; state.resumes += 1; $("reset-prompt").classList.remove("visible"); });
+// The turn toward the target is folded into the reset: after the resume the player faces
+// it virtually (the view turns once, to the heading the reset message gave).
+let faceAfterReset = null;
+client.on("resume", () => { if (reset) faceAfterReset = reset.virtual_heading; reset = null; state.phase = "walking"; state.resumes += 1; $("reset-prompt").classList.remove("visible"); });
 client.on("target", (m) => { target = [m.x, m.y]; });
 client.on("error", (m) => { state.errors.push(m.code); $("error").textContent = `${m.code}: ${m.message}`; });
 client.on("closed", (m) => { $("status").textContent = `Disconnected (${m.code}).`; state.phase = "closed"; });
@@ -75,6 +78,7 @@ function desktopLoop() {
   const dt = Math.min((now - last) / 1000, 0.1);
   last = now;
   const turn = (held("arrowleft", "a") ? 1 : 0) - (held("arrowright", "d") ? 1 : 0);
+  if (faceAfterReset !== null) { body.vh = faceAfterReset; faceAfterReset = null; }
   if (reset) {
     // Frozen in the game world: only the body turns, toward the reset heading.
     body.ph += turn * TURN * dt;
@@ -168,6 +172,7 @@ $("enter-vr").onclick = async () => {
     const p = pose.transform.position;
     const phys = { x: p.x, y: -p.z, heading: yaw(pose.transform.orientation) };
     state.physical = phys; state.frames = (state.frames || 0) + 1;
+    if (faceAfterReset !== null) { offset.angle = faceAfterReset - phys.heading; faceAfterReset = null; }
     if (prev && !reset) {
       const dx = phys.x - prev.x, dy = phys.y - prev.y, dist = Math.hypot(dx, dy);
       offset.angle -= gains.curvature * dist;
