@@ -13,6 +13,7 @@ import numpy as np
 
 from rdw_core import ControllerParams, MultiUserController, PhysicalSpace, SkeletonTable, UserState
 from rdw_core.timespan import max_walk_time
+from rdw_sim.methods.fairwalk import turn_rotation_gain
 
 P = ControllerParams()
 SQUARE = PhysicalSpace.rectangle(5, 5, name="5 m square")
@@ -107,7 +108,27 @@ def bench_decisions() -> None:
             )
 
 
+def bench_turns() -> None:
+    """FairWalk's rotation gain for a turn (its one decision beyond the paper's)."""
+    rng = np.random.default_rng(2)
+    for space in (SQUARE, OBSTACLE_ROOM):
+        table = SkeletonTable.build(space, P)
+        clearance = space.clearance(P.buffer)
+        lat = []
+        for _ in range(300):
+            x, y = table.positions[rng.integers(len(table))]
+            h, turn = rng.uniform(-np.pi, np.pi, 2)
+            t0 = time.perf_counter()
+            turn_rotation_gain(clearance, float(x), float(y), float(h), float(turn), P)
+            lat.append(time.perf_counter() - t0)
+        p50, p99 = np.percentile(lat[20:], [50, 99]) * 1e3
+        print(
+            f"turn_rotation_gain   {space.name:<32}         : p50 {p50:6.2f} ms  p99 {p99:6.2f} ms"
+        )
+
+
 if __name__ == "__main__":
     bench_tables()
     bench_max_walk_time()
     bench_decisions()
+    bench_turns()

@@ -67,8 +67,9 @@ def free_ports(n: int) -> int:
             continue
 
 
-def main(per_room: int, sync_hz: float, processes: int = 1) -> None:
-    pinned = processes == 1 and hasattr(os, "sched_setaffinity") and (os.cpu_count() or 1) > 1
+def main(per_room: int, sync_hz: float, processes: int = 1, pin: bool = True) -> None:
+    can_pin = hasattr(os, "sched_setaffinity") and (os.cpu_count() or 1) > 1
+    pinned = pin and processes == 1 and can_pin
     if pinned:
         os.sched_setaffinity(0, {1})
     port = free_ports(processes)
@@ -152,5 +153,8 @@ if __name__ == "__main__":
     parser.add_argument("--per-room", type=int, default=PER_ROOM)
     parser.add_argument("--sync-hz", type=float, default=30.0)
     parser.add_argument("--processes", type=int, default=1, help="server processes (Redis)")
+    parser.add_argument(
+        "--no-pin", action="store_true", help="one process unpinned too (as with --processes)"
+    )
     args = parser.parse_args()
-    main(args.per_room, args.sync_hz, args.processes)
+    main(args.per_room, args.sync_hz, args.processes, pin=not args.no_pin)

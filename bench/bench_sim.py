@@ -32,6 +32,18 @@ def main() -> None:
         user_steps = sum(r.sim_time for r in results) / config.dt * USERS
         rate = user_steps / wall
         print(f"{method:<14} {rate:12,.0f} user-steps/s  ({wall:5.1f} s for {TRIALS} trials)")
+    # One trial of one user, as openrdw_py runs it (800-1,200 user-steps/s at dt 1/60):
+    # the rate counted in steps of 1/60 s of simulated time, to compare like with like.
+    print("one trial, one user in a 5 m square, 400 m; simulated seconds per wall second")
+    for method in METHODS:
+        t0 = time.perf_counter()
+        (r,) = simulate([spaces[0]], method, seeds[:1], config=SimConfig(distance=400.0))
+        wall = time.perf_counter() - t0
+        per_60 = r.sim_time * 60 / wall
+        print(
+            f"{method:<14} {r.sim_time / wall:8,.0f} x real time = {per_60:9,.0f} user-steps/s"
+            f" at dt 1/60 ({per_60 / 1000:5.1f} x openrdw_py's ~1,000)"
+        )
     print("step-size check: mean common resets over 40 trials of 200 m")
     check = np.random.SeedSequence(5).spawn(40)
     for method in METHODS:

@@ -118,6 +118,12 @@ def test_a_room_on_one_process_is_found_through_the_other_and_reported_when_it_d
     status, placed = a.get("/v1/cluster")
     assert {"room_id": first, "node_id": "node-a", "state": "live"} in placed["rooms"]
     assert {"room_id": rid, "node_id": "node-b", "state": "live"} in placed["rooms"]
+    # A burst of rooms spreads evenly, though the entries' counts lag by a heartbeat.
+    for _ in range(4):
+        assert request("POST", a.url + "/v1/rooms", {"max_players": 1})[0] == 201
+    _, burst = a.get("/v1/cluster")
+    owners = [r["node_id"] for r in burst["rooms"]]
+    assert owners.count("node-a") == owners.count("node-b") == 3
     # A bot seated through A for the room on B: A sends it to B (307), whose ws_url the
     # bot connects to, and it walks through resets there.
     status, seen = a.get(f"/v1/rooms/{rid}")  # urllib follows the GET's 307

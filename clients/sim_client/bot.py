@@ -174,7 +174,10 @@ class Bot:
                 asyncio.create_task(self._play(ws, deadline)),
                 asyncio.create_task(self._ping(ws)),
             ]
-            _done, pending = await asyncio.wait(tasks, return_when=asyncio.FIRST_COMPLETED)
+            done, pending = await asyncio.wait(tasks, return_when=asyncio.FIRST_COMPLETED)
+            for t in done:  # a dropped socket ends the reader: retrieved, not left to warn
+                if not t.cancelled():
+                    t.exception()
             for t in pending:
                 t.cancel()
             for t in pending:

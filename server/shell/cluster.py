@@ -21,8 +21,9 @@ import base64
 import contextlib
 import json
 import logging
+from collections import Counter
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from typing import Any
 
 log = logging.getLogger("fairwalk.cluster")
@@ -136,10 +137,16 @@ class Cluster:
         me = self.entry()
         try:
             live = await self.nodes()
+            placed = await self.redis.hgetall(ROOMS)
         except Exception as exc:
             log.warning("cluster: placing here, Redis did not answer: %s", exc)
             return me
-        return min([me, *(n for n in live if n.node_id != self.node_id)], key=lambda n: n.load)
+        # Rooms counted from the room hash, which each process writes as it makes a room:
+        # the entries' counts are up to a heartbeat old, and a burst of new rooms would
+        # all go to the process that looked empty a second ago.
+        counts = Counter(placed.values())
+        others = [replace(n, rooms=counts[n.node_id]) for n in live if n.node_id != self.node_id]
+        return min([me, *others], key=lambda n: n.load)
 
     async def place(self, room_id: str) -> None:
         """Record a new room here at once (else the next heartbeat does)."""
