@@ -19,7 +19,7 @@ def main(out: Path = OUT) -> int:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(6.4, 3.6))
+    fig, ax = plt.subplots(figsize=(8.0, 3.6))
     for policy in committed_policies():
         rows = policy.training["curve"]["rows"]
         steps = [r[0] / 1e6 for r in rows]
@@ -28,7 +28,7 @@ def main(out: Path = OUT) -> int:
     ax.set_xlabel("environment steps (millions)")
     ax.set_ylabel("reward per user and episode (m)")
     ax.set_title("SRL policies, CMA-ES: population mean (solid) and best (dotted)", fontsize=9)
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.0, 1.0))
     fig.tight_layout()
     fig.savefig(out, dpi=110)
     plt.close(fig)
