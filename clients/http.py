@@ -5,12 +5,21 @@ from __future__ import annotations
 
 import json
 import urllib.error
+import urllib.parse
 import urllib.request
 from typing import Any
 
 from clients.errors import HttpError, UnreachableError
 
 MAX_REDIRECTS = 3
+
+
+def _safe(url: str, location: str) -> bool:
+    """Follow to http(s) only, and never from https down to http (keys travel along)."""
+    to = urllib.parse.urlparse(location).scheme
+    return to in ("http", "https") and not (
+        urllib.parse.urlparse(url).scheme == "https" and to == "http"
+    )
 
 
 def request(
@@ -37,7 +46,9 @@ def request(
             raw, status = r.read(), r.status
     except urllib.error.HTTPError as exc:
         location = exc.headers.get("Location")
-        if exc.code in (307, 308) and location and hops < MAX_REDIRECTS:
+        if location:
+            location = urllib.parse.urljoin(url, location)
+        if exc.code in (307, 308) and location and hops < MAX_REDIRECTS and _safe(url, location):
             # A room on another process of a cluster: the same request, there (urllib
             # follows a 307 only for GET).
             return request(

@@ -82,7 +82,7 @@ def train(
     progress: bool = True,
 ) -> SrlPolicy:
     """CMA-ES over the policy's weights; the returned policy is the final mean."""
-    import cma  # type: ignore[import-untyped]
+    import cma
 
     from experiments.srl_env import SrlVectorEnv
 

@@ -95,33 +95,42 @@ def _serve_many(settings: Settings, workers: int) -> int:
     processes on the ports after it, each with its own data folder, all in one cluster."""
     import os
     import signal
+    import socket
     import subprocess
 
     from server.shell.runner import make_server
 
-    base = settings.node_id or f"node-{settings.port}"
+    # Ids unique across machines sharing one Redis: the host name and the port.
+    base = settings.node_id or f"{socket.gethostname()}-{settings.port}"
+    # A wildcard bind address is no address to give clients: name this machine instead.
+    public_host = socket.gethostname() if settings.host in ("0.0.0.0", "::") else settings.host
     redis_url = str(settings.redis_url)
-    children = []
-    for i in range(1, workers):
-        port = settings.port + i
-        env = {
-            **os.environ,
-            "FAIRWALK_REDIS_URL": redis_url,
-            "FAIRWALK_NODE_ID": f"{base}-{i}",
-            "FAIRWALK_PUBLIC_URL": f"http://{settings.host}:{port}",
-        }
-        cmd = [sys.executable, "-m", "fairwalk", "serve", "--host", settings.host,
-               "--port", str(port), "--data-dir", str(settings.data_dir / f"node-{i}")]  # fmt: skip
-        cmd += ["--log-level", settings.log_level, "--log-format", settings.log_format]
-        if settings.insecure:
-            cmd.append("--insecure")
-        children.append(subprocess.Popen(cmd, env=env))
-        print(f"room process {i} on http://{settings.host}:{port}")
     # uvicorn re-raises the signal that stopped it once it has shut down: exiting through
-    # Python (not the default handler) lets the children be stopped below.
+    # Python (not the default handler) lets the children be stopped below. Set before any
+    # child starts, so a signal during the start stops them too.
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(0))
+    children: list[subprocess.Popen[bytes]] = []
     try:
-        make_server(settings.model_copy(update={"node_id": f"{base}-0"})).run()
+        for i in range(1, workers):
+            port = settings.port + i
+            env = {
+                **os.environ,
+                "FAIRWALK_REDIS_URL": redis_url,
+                "FAIRWALK_NODE_ID": f"{base}-{i}",
+                "FAIRWALK_PUBLIC_URL": f"http://{public_host}:{port}",
+            }
+            data = str(settings.data_dir / f"node-{i}")
+            cmd = [sys.executable, "-m", "fairwalk", "serve", "--host", settings.host,
+                   "--port", str(port), "--data-dir", data]  # fmt: skip
+            cmd += ["--log-level", settings.log_level, "--log-format", settings.log_format]
+            if settings.insecure:
+                cmd.append("--insecure")
+            children.append(subprocess.Popen(cmd, env=env))
+            print(f"room process {i} on http://{settings.host}:{port}")
+        # Each process announces its own address (a load balancer's would bounce redirects).
+        public = f"http://{public_host}:{settings.port}"
+        update = {"node_id": f"{base}-0", "public_url": public}
+        make_server(settings.model_copy(update=update)).run()
     finally:
         for child in children:
             child.terminate()

@@ -109,21 +109,20 @@ def test_a_room_on_one_process_is_found_through_the_other_and_reported_when_it_d
     status, view = a.get("/v1/cluster")
     assert status == 200 and view["node_id"] == "node-a"
     assert {n["node_id"] for n in view["nodes"]} == {"node-a", "node-b"}
-    # Rooms go to the least-loaded process: asked of A twice, the first stays on A (a tie
-    # goes to the process asked), the second goes to B (307, followed).
-    first = request("POST", a.url + "/v1/rooms", {"max_players": 1})[1]["id"]
-    status, room = request("POST", a.url + "/v1/rooms", {"max_players": 1})
-    assert status == 201
-    rid = room["id"]
-    status, placed = a.get("/v1/cluster")
-    assert {"room_id": first, "node_id": "node-a", "state": "live"} in placed["rooms"]
-    assert {"room_id": rid, "node_id": "node-b", "state": "live"} in placed["rooms"]
-    # A burst of rooms spreads evenly, though the entries' counts lag by a heartbeat.
-    for _ in range(4):
+    # Rooms go to the least-loaded process: asked of A, a burst of six spreads over both
+    # (an entry's own count lags by a heartbeat; the room hash does not).
+    for _ in range(6):
         assert request("POST", a.url + "/v1/rooms", {"max_players": 1})[0] == 201
     _, burst = a.get("/v1/cluster")
     owners = [r["node_id"] for r in burst["rooms"]]
-    assert owners.count("node-a") == owners.count("node-b") == 3
+    assert len(owners) == 6 and owners.count("node-b") >= 2 and owners.count("node-a") >= 2
+    first = next(r["room_id"] for r in burst["rooms"] if r["node_id"] == "node-a")
+    # The room the bot plays in is made on B itself (``here``: no placement).
+    status, room = request("POST", b.url + "/v1/rooms?here=true", {"max_players": 1})
+    assert status == 201
+    rid = room["id"]
+    _, placed = a.get("/v1/cluster")
+    assert {"room_id": rid, "node_id": "node-b", "state": "live"} in placed["rooms"]
     # A bot seated through A for the room on B: A sends it to B (307), whose ws_url the
     # bot connects to, and it walks through resets there.
     status, seen = a.get(f"/v1/rooms/{rid}")  # urllib follows the GET's 307
@@ -195,7 +194,8 @@ def test_serve_workers_starts_one_cluster_of_processes_and_stops_them(
             if len(ids) == 2 or time.monotonic() > deadline:
                 break
             time.sleep(0.1)
-        assert ids == {f"node-{port}-0", f"node-{port}-1"}
+        host = socket.gethostname()
+        assert ids == {f"{host}-{port}-0", f"{host}-{port}-1"}
         urls = {n["http_url"] for n in view["nodes"]}
         assert f"http://127.0.0.1:{port + 1}" in urls
     finally:

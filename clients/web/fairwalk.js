@@ -38,9 +38,15 @@ export class FairWalkClient {
 
   async join(roomId, name, spaceId) {
     const seat = await api("POST", `/v1/rooms/${roomId}/seats`, { name, space_id: spaceId });
-    const url = new URL(`/v1/rooms/${roomId}/ws`, location.href);
-    url.protocol = location.protocol === "https:" ? "wss:" : "ws:";
-    return this.connect(url.href, { seat_token: seat.seat_token });
+    // The seat names the socket of the process that holds the room (a cluster may send
+    // the seat request elsewhere); the page's own origin when it does not.
+    let href = seat.ws_url;
+    if (!href) {
+      const url = new URL(`/v1/rooms/${roomId}/ws`, location.href);
+      url.protocol = location.protocol === "https:" ? "wss:" : "ws:";
+      href = url.href;
+    }
+    return this.connect(href, { seat_token: seat.seat_token });
   }
 
   connect(url, credentials) {

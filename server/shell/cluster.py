@@ -69,7 +69,11 @@ class Cluster:
     ) -> None:
         import redis.asyncio
 
-        self.redis = redis.asyncio.from_url(url, decode_responses=True)
+        # Short timeouts: a Redis that does not answer must not hold a request (or a
+        # heartbeat) for long; the callers fall back to this process alone.
+        self.redis = redis.asyncio.from_url(
+            url, decode_responses=True, socket_timeout=1.0, socket_connect_timeout=1.0
+        )
         self.url = url
         self.node_id = node_id
         self.http_url = http_url
@@ -99,11 +103,13 @@ class Cluster:
         return Node(self.node_id, self.http_url, self.ws_url, len(rooms), players)
 
     async def _beat(self) -> None:
-        rooms, _ = self.local()
         value = json.dumps(asdict(self.entry()))
         await self.redis.set(self._key(self.node_id), value, px=int(self.ttl * 1000))
         placed = await self.redis.hgetall(ROOMS)
-        gone = [r for r, n in placed.items() if n == self.node_id and r not in set(rooms)]
+        # This process's rooms read after the hash, with no await between: a room made
+        # meanwhile is in both or in neither, never taken for one that closed.
+        rooms = set(self.local()[0])
+        gone = [r for r, n in placed.items() if n == self.node_id and r not in rooms]
         missing = [r for r in rooms if placed.get(r) != self.node_id]
         if gone:
             await self.redis.hdel(ROOMS, *gone)
@@ -197,3 +203,10 @@ class Cluster:
         row: dict[str, Any] = json.loads(value)
         row["table"] = base64.b64decode(row["table"])
         return row
+
+    async def unshare_space(self, space_id: str) -> None:
+        """Withdraw a deleted space (copies other processes hold stay theirs)."""
+        try:
+            await self.redis.delete(f"{PREFIX}space:{space_id}")
+        except Exception as exc:
+            log.warning("cluster: space %s not withdrawn: %s", space_id, exc)

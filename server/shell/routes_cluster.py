@@ -61,9 +61,13 @@ async def elsewhere(svc: Service, room_id: str, path: str) -> RedirectResponse |
         return None
     try:
         node_id, node = await svc.cluster.owner(room_id)
-    except Exception as exc:  # Redis away: answer for this process alone
+    except Exception as exc:  # not here, and where else is unknown: not "no such room"
         log.warning("cluster: where room %s lives is unknown: %s", room_id, exc)
-        return None
+        raise ApiError(
+            503,
+            f"room {room_id} is not on this process and Redis did not answer",
+            "cluster_unavailable",
+        ) from None
     if node_id is None or node_id == svc.cluster.node_id:
         return None
     if node is None:

@@ -30,7 +30,7 @@ from server.shell.deps import (
 from server.shell.problems import ApiError
 from server.shell.routes_cluster import elsewhere
 from server.shell.routes_spaces import refused
-from server.shell.service import BuildRefusedError
+from server.shell.service import BuildRefusedError, ClusterUnavailableError
 from server.shell.session import player_session, spectate
 
 router = APIRouter(prefix="/v1/rooms")
@@ -233,6 +233,8 @@ async def reserve_seat(
         table = await svc.table_for(body.space_id, live.room.params)
     except BuildRefusedError as exc:
         raise refused(exc) from None
+    except ClusterUnavailableError as exc:
+        raise ApiError(503, str(exc), "cluster_unavailable") from None
     except RoomError:
         raise HTTPException(404, f"no space {body.space_id}") from None
     except RdwError as exc:

@@ -233,4 +233,6 @@ async def delete_space(space_id: str, svc: ServiceDep, _: WriterDep) -> Response
     if svc.space_in_use(space_id):
         raise ApiError(409, f"space {space_id} is used by a live room", "space_in_use")
     await asyncio.wrap_future(svc.store.delete_space(space_id))
+    if svc.cluster is not None:  # or another process would bring it back from Redis
+        await svc.cluster.unshare_space(space_id)
     return Response(status_code=204)

@@ -53,6 +53,10 @@ log = logging.getLogger("fairwalk")
 MAX_SEGMENTS_WAITING = 8
 
 
+class ClusterUnavailableError(RoomError):
+    """Redis, which says where rooms and spaces of other processes are, did not answer."""
+
+
 class BuildRefusedError(RoomError):
     """A table build over the cost budget, or with the build queue full."""
 
@@ -113,6 +117,7 @@ class Service:
         self._syncer: asyncio.Task[None] | None = None
         self._draining = False
         self.cluster: Cluster | None = None
+        self._free_tasks: set[asyncio.Task[Any]] = set()
         self.interrupted_at_start = self.store.mark_interrupted(self.now())
 
     def now(self) -> float:
@@ -189,8 +194,8 @@ class Service:
                 if live.room.closed:  # closed itself (empty past its time to live)
                     self.rooms.pop(live.room.room_id, None)
                     self.store.set_room_state(live.room.room_id, "closed", now)
-                    if self.cluster is not None:
-                        await self.cluster.forget(live.room.room_id)
+                    if self.cluster is not None:  # not awaited: the clocks go on
+                        self._spawn_free(self.cluster.forget(live.room.room_id))
 
     async def _sync_loop(self) -> None:
         """The shared world's clock: each room sends its snapshots when they are due."""
@@ -212,7 +217,10 @@ class Service:
         """A stored space's row and geometry (read and validated off the event loop)."""
         row = await asyncio.to_thread(self.store.space, space_id)
         if row is None and self.cluster is not None:
-            row = await self.cluster.shared_space(space_id)
+            try:
+                row = await self.cluster.shared_space(space_id)
+            except Exception as exc:
+                raise ClusterUnavailableError(f"Redis did not answer: {exc}") from None
             if row is not None:  # stored by another process: kept here from now on
                 await asyncio.wrap_future(self.store.put_space(
                     row["id"], row["name"], row["layout"], row["table"], row["table_key"],
@@ -401,6 +409,12 @@ class Service:
                     conn = live.conns.pop(pid, None)
                     if conn is not None:
                         conn.close(code)
+
+    def _spawn_free(self, coro: Any) -> None:
+        """A task of no room's (kept referenced until done)."""
+        task = asyncio.ensure_future(coro)
+        self._free_tasks.add(task)
+        task.add_done_callback(self._free_tasks.discard)
 
     def _spawn(self, live: LiveRoom, coro: Any) -> None:
         task = asyncio.ensure_future(coro)
