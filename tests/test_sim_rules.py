@@ -1,0 +1,89 @@
+"""Rules every method keeps in the simulator: the 0.05 m buffer, the folded reset turn,
+rotation gains within their limits."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from rdw_core.params import ControllerParams
+from rdw_core.space import PhysicalSpace
+from rdw_sim import METHODS, SimConfig, simulate
+from rdw_sim.batch import Batch, fitting_dt
+from rdw_sim.walker import TURN, WALK
+from tests.spaces import irregular
+
+TIGHT = ControllerParams(buffer=0.05)  # the buffer of OpenRDW2's shipped scene
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_no_user_ever_leaves_the_room_at_a_005_m_buffer(method: str) -> None:
+    spaces = [PhysicalSpace.rectangle(2.5, 5), irregular()]
+    rooms = [s.clearance(0.0) for s in spaces]  # the room itself, no buffer
+    dt = fitting_dt(TIGHT.buffer, 1.0, TIGHT.gain_t_min, SimConfig().dt)
+    assert dt < SimConfig().dt  # a 0.05 s step would carry a user 0.058 m
+    seen = {"outside": 0, "steps": 0}
+
+    def watch(b: Batch) -> None:
+        for j, room in enumerate(rooms):
+            seen["outside"] += int((~room.inside(b.px[:, j], b.py[:, j])).sum())
+        seen["steps"] += 1
+
+    config = SimConfig(distance=30.0, dt=dt)
+    results = simulate(spaces, method, np.random.SeedSequence(8).spawn(2), TIGHT, config, watch)
+    assert seen["outside"] == 0 and seen["steps"] > 100
+    assert all(r.completed and r.common_resets > 0 for r in results)
+
+
+def test_a_step_through_the_buffer_is_refused() -> None:
+    with pytest.raises(ValueError, match=r"reset buffer; use dt <= 0\.038"):
+        simulate([PhysicalSpace.rectangle(3, 3)], "none", [np.random.SeedSequence(1)], TIGHT)
+
+
+@pytest.mark.parametrize("method", ["none", "thomas-apf", "bottleneck", "fairwalk"])
+def test_a_user_caught_turning_walks_off_along_the_reset_heading(method: str) -> None:
+    # Watch every reset: a user who was turning toward their waypoint when it began
+    # leaves it walking (the turn folded in), facing the waypoint virtually and the
+    # method's heading physically.
+    spaces = [PhysicalSpace.rectangle(3, 3), PhysicalSpace.rectangle(5, 5)]
+    before: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+    folded = []
+
+    def watch(b: Batch) -> None:
+        if before:
+            in_reset, phase, heading = before.pop()
+            for t in np.flatnonzero(in_reset & ~b.in_reset):  # resets that ended this step
+                for j in np.flatnonzero(phase[t] == TURN):
+                    assert b.phase[t, j] == WALK
+                    bearing = math.atan2(b.ty[t, j] - b.vy[t, j], b.tx[t, j] - b.vx[t, j])
+                    assert abs(math.remainder(bearing - b.vh[t, j], 2 * math.pi)) < 1e-9
+                    # Not walked yet: facing the heading the reset turned them to.
+                    off = math.remainder(b.ph[t, j] - heading[t, j], 2 * math.pi)
+                    assert abs(off) < 1e-9
+                    folded.append((t, j))
+        # saved_phase holds, during a reset, each user's phase when it began.
+        before.append((b.in_reset.copy(), b.saved_phase.copy(), b.reset_heading.copy()))
+
+    config = SimConfig(distance=60)
+    simulate(spaces, method, np.random.SeedSequence(5).spawn(4), None, config, watch)
+    assert folded
+
+
+def test_fairwalk_turns_users_within_the_rotation_gain_limits() -> None:
+    P = ControllerParams()
+    gains: set[float] = set()
+
+    def watch(b: Batch) -> None:
+        assert ((b.rot_gain >= P.gain_r_min) & (b.rot_gain <= P.gain_r_max)).all()
+        gains.update(np.unique(b.rot_gain[b.phase == TURN]).round(6).tolist())
+
+    spaces = [PhysicalSpace.rectangle(3, 3), irregular()]
+    simulate(
+        spaces, "fairwalk", np.random.SeedSequence(6).spawn(3), P, SimConfig(distance=40), watch
+    )
+    planned = gains - {1.0}
+    assert planned and min(planned) >= P.gain_r_min and max(planned) <= P.gain_r_max
+    # Both ends of the range get used: turning further (0.8) and less far (1.49).
+    assert min(planned) < 1.0 < max(planned)
