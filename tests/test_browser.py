@@ -188,8 +188,11 @@ def test_desktop_client_walks_into_a_wall_turns_and_resumes(
     assert state["phase"] == "resetting" and state["resets"] == 1
     assert state.get("segment", 0) >= 1  # walking at a target started a segment: gains came
     page.keyboard.down("ArrowLeft")
-    page.wait_for_function("window.fairwalk.resumes >= 1", timeout=10_000)
+    # Stop turning once facing the reset heading: turning on, a player standing within the
+    # buffer could face the wall again and be due another reset.
+    page.wait_for_function("window.fairwalk.phase !== 'resetting'", timeout=10_000)
     page.keyboard.up("ArrowLeft")
+    page.wait_for_function("window.fairwalk.resumes >= 1", timeout=10_000)
     assert not page.is_visible("#reset-prompt")
     snap = http("GET", f"{base}/v1/rooms/{room}")[1]
     assert snap["common_resets"] == 1

@@ -273,6 +273,8 @@ class Bot:
                 # The turn toward the target is folded into the reset: walk off facing it.
                 self.walker.face_virtually(float(self.reset["virtual_heading"]))
                 self.reset = None
+            elif msg.get("missed") and msg.get("virtual_heading") is not None:
+                self.walker.face_virtually(float(msg["virtual_heading"]))
             self.stats.resumes += 1
         elif kind == "target":
             self.target = (float(msg["x"]), float(msg["y"]))

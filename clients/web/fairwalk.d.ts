@@ -52,7 +52,7 @@ export interface Reset {
   cause: { player_id: string; reason: "boundary" };
   server_time: number;
 }
-export interface Resume { type: "resume"; reset_id: number; server_time: number; missing: string[]; missed: boolean }
+export interface Resume { type: "resume"; reset_id: number; server_time: number; missing: string[]; missed: boolean; virtual_heading?: number | null }
 export interface Target { type: "target"; x: number; y: number }
 export interface World { type: "world"; server_time: number; players: WorldPlayer[] }
 export interface GameEvent { type: "event"; name: string; data: unknown; sender: string; server_time: number }

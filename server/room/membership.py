@@ -102,12 +102,19 @@ def _attach(room: RoomState, player: Player, now: float, *, rejoin: bool) -> lis
         Send(room.others(pid), views.player_joined(player)),
         Log("rejoin" if rejoin else "join", pid, {"name": player.name}),
     ]
-    if room.reset and not player.reset_done and pid in room.reset.messages:
-        effects.append(Send((pid,), room.reset.messages[pid]))
+    # A resume missed while away comes first, then the reset open now (if any).
     if player.missed_reset is not None:
-        missed = Resume(reset_id=player.missed_reset, server_time=now, missing=[pid], missed=True)
+        missed = Resume(
+            reset_id=player.missed_reset,
+            server_time=now,
+            missing=[pid],
+            missed=True,
+            virtual_heading=player.motion.virt[2],
+        )
         effects.append(Send((pid,), missed))
         player.missed_reset = None
+    if room.reset and not player.reset_done and pid in room.reset.messages:
+        effects.append(Send((pid,), room.reset.messages[pid]))
     if room.target_mode == "random":
         if player.target is None:
             # The first target, so the first walk segment (and its gains) can start.

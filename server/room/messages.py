@@ -133,6 +133,9 @@ class Resume(_Out):
     server_time: float
     missing: list[str]
     missed: bool = False
+    # With ``missed``: the virtual heading the player left the reset with (they may never
+    # have seen the reset's ``virtual_heading``).
+    virtual_heading: float | None = None
 
 
 class Pong(_Out):

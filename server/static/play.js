@@ -28,7 +28,7 @@ client.on("reset", (m) => {
 // The turn toward the target is folded into the reset: after the resume the player faces
 // it virtually (the view turns once, to the heading the reset message gave).
 let faceAfterReset = null;
-client.on("resume", (m) => { if (reset && m.reset_id !== reset.reset_id) return; if (reset) faceAfterReset = reset.virtual_heading; reset = null; state.phase = "walking"; state.resumes += 1; $("reset-prompt").classList.remove("visible"); });
+client.on("resume", (m) => { if (m.missed && m.virtual_heading != null) faceAfterReset = m.virtual_heading; if (reset && m.reset_id !== reset.reset_id) return; if (reset) faceAfterReset = reset.virtual_heading; reset = null; state.phase = "walking"; state.resumes += 1; $("reset-prompt").classList.remove("visible"); });
 client.on("target", (m) => { target = [m.x, m.y]; });
 client.on("error", (m) => { state.errors.push(m.code); $("error").textContent = `${m.code}: ${m.message}`; });
 client.on("closed", (m) => { $("status").textContent = `Disconnected (${m.code}).`; state.phase = "closed"; });
