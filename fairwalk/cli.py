@@ -125,7 +125,7 @@ def _serve_many(settings: Settings, workers: int) -> int:
             cmd += ["--log-level", settings.log_level, "--log-format", settings.log_format]
             if settings.insecure:
                 cmd.append("--insecure")
-            children.append(subprocess.Popen(cmd, env=env))
+            children.append(subprocess.Popen(cmd, env=env, preexec_fn=_die_with_parent))
             print(f"room process {i} on http://{settings.host}:{port}")
         # Each process announces its own address (a load balancer's would bounce redirects).
         public = f"http://{public_host}:{settings.port}"
@@ -140,6 +140,16 @@ def _serve_many(settings: Settings, workers: int) -> int:
             except subprocess.TimeoutExpired:
                 child.kill()
     return 0
+
+
+def _die_with_parent() -> None:
+    """In a child of ``--workers``: get SIGTERM when the parent dies, however it dies
+    (Linux's PR_SET_PDEATHSIG; elsewhere the parent's own shutdown stops the children)."""
+    if sys.platform.startswith("linux"):
+        import ctypes
+        import signal
+
+        ctypes.CDLL(None).prctl(1, int(signal.SIGTERM))  # 1: PR_SET_PDEATHSIG
 
 
 def _settings_table(_: argparse.Namespace) -> int:

@@ -128,6 +128,12 @@ def test_a_room_on_one_process_is_found_through_the_other_and_reported_when_it_d
     status, seen = a.get(f"/v1/rooms/{rid}")  # urllib follows the GET's 307
     assert status == 200 and seen["id"] == rid
 
+    # A room on B deleted through A, and a log read through A, both sent on to B.
+    on_b = next(r["room_id"] for r in burst["rooms"] if r["node_id"] == "node-b")
+    assert request("DELETE", f"{a.url}/v1/rooms/{on_b}")[0] == 204
+    assert b.get(f"/v1/rooms/{on_b}")[1]["state"] == "closed"
+    status, log = a.get(f"/v1/rooms/{rid}/events")
+    assert status == 200 and "room_created" in str(log)  # one line of JSON lines: parsed
     killed: list[float] = []
 
     async def walk() -> Bot:
@@ -144,6 +150,9 @@ def test_a_room_on_one_process_is_found_through_the_other_and_reported_when_it_d
         return bot
 
     bot = asyncio.run(asyncio.wait_for(walk(), 40))
+    # B's log lives in B's SQLite: with B gone, A says so rather than "no such room".
+    status, problem = a.get(f"/v1/rooms/{rid}/events")
+    assert status == 503 and problem["code"] == "room_interrupted"
     assert bot._ws_url.startswith(f"ws://127.0.0.1:{b.port}/")
     assert bot.stats.resets >= 1 and bot.stats.resumes >= 1
     assert bot.stats.room_gone == "room_interrupted" and bot.stats.room_gone_at is not None
@@ -199,8 +208,15 @@ def test_serve_workers_starts_one_cluster_of_processes_and_stops_them(
         urls = {n["http_url"] for n in view["nodes"]}
         assert f"http://127.0.0.1:{port + 1}" in urls
     finally:
-        proc.terminate()
+        proc.kill()  # even killed outright, the parent takes its children with it
         proc.wait(timeout=30)
+    deadline = time.monotonic() + 20
+    while time.monotonic() < deadline:
+        try:
+            socket.create_connection(("127.0.0.1", port + 1), 0.5).close()
+            time.sleep(0.2)
+        except OSError:
+            break
     # The second process went with the first.
     with pytest.raises(OSError), socket.create_connection(("127.0.0.1", port + 1), 0.5):
         pass

@@ -265,15 +265,25 @@ async def reserve_seat(
     )
 
 
-@router.delete("/{room_id}", status_code=204)
+@router.delete(
+    "/{room_id}",
+    status_code=204,
+    responses={307: {"description": "the room is on another process: delete it there"}},
+)
 async def delete_room(room_id: str, svc: ServiceDep, _: WriterDep) -> Response:
     if room_id not in svc.rooms:
+        moved = await elsewhere(svc, room_id, f"/v1/rooms/{room_id}")
+        if moved is not None:
+            return moved
         raise HTTPException(404, f"no live room {room_id}")
     await svc.close_room(room_id)
     return Response(status_code=204)
 
 
-@router.get("/{room_id}/events")
+@router.get(
+    "/{room_id}/events",
+    responses={307: {"description": "the room's log is kept by another process"}},
+)
 async def room_events(
     room_id: str,
     svc: ServiceDep,
@@ -281,6 +291,10 @@ async def room_events(
     format: Literal["jsonl", "csv"] = Query("jsonl"),
 ) -> Response:
     if room_id not in svc.rooms and await asyncio.to_thread(svc.store.room, room_id) is None:
+        # Each process keeps its rooms' logs in its own SQLite: ask the one that has it.
+        moved = await elsewhere(svc, room_id, f"/v1/rooms/{room_id}/events?format={format}")
+        if moved is not None:
+            return moved
         raise HTTPException(404, f"no room {room_id}")
     await asyncio.to_thread(svc.store.flush)
     events = await asyncio.to_thread(lambda: list(svc.store.events(room_id)))
