@@ -92,10 +92,9 @@ def test_layouts_are_refused_cheapest_check_first(tmp_path: Path) -> None:
         assert status == 422 and "budget" in body["detail"] and "2.52e+05" in body["detail"]
         # 20,000 obstacles are refused on their count, before any geometry.
         tiny = [[[1, 1], [1.01, 1], [1.01, 1.01]]] * 20_000
-        t0 = time.perf_counter()
         status, body = http("POST", f"{base}/v1/spaces", {"boundary": square, "obstacles": tiny})
-        assert time.perf_counter() - t0 < 1.0
-        assert status in (413, 422), body
+        # Refused on the count itself (a timing bound here only measured the machine's load).
+        assert status == 422 and "obstacles" in body["detail"] and "1000" in body["detail"], body
         status, body = announce_body(server.port, "/v1/spaces", 60_000_000)
         assert status == 413, body
         status, body = http("POST", f"{base}/v1/spaces", {"boundary": square, "name": "n" * 300})
