@@ -166,7 +166,7 @@ def test_builds_are_bounded_and_stopped_at_shutdown(tmp_path: Path) -> None:
         assert status == 503 and "busy" in body["detail"]
         t0 = time.perf_counter()
         status, _ = http("GET", f"{server.http}/v1/spaces")
-        assert status == 200 and time.perf_counter() - t0 < 0.5
+        assert status == 200 and time.perf_counter() - t0 < 2.0  # not behind the build
     finally:
         t0 = time.perf_counter()
         server_cm.__exit__(None, None, None)

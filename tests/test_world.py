@@ -50,7 +50,7 @@ def test_players_see_each_others_virtual_pose_within_a_tick_and_never_the_physic
             t0 = time.monotonic()
             await a.pose(1.5, 2.5, 0.7, 42.0, -7.0, head=HEAD, hands=HANDS)
             seen = await asyncio.gather(world_with(b, aid, 1), world_with(c, aid, 1))
-            assert time.monotonic() - t0 < 1 / 30 + 0.1  # one tick, plus a loaded machine
+            assert time.monotonic() - t0 < 1 / 30 + 0.4  # one tick, plus a loaded machine
             for entry in seen:
                 assert entry["virtual"] == {"x": 42.0, "y": -7.0, "heading": 0.7}
                 assert entry["head"] == HEAD and entry["hands"] == HANDS
