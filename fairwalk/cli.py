@@ -79,6 +79,23 @@ def _serve(args: argparse.Namespace) -> int:
             )
             return 2
         print("open: no API keys are set, so every caller may create, seat and delete")
+    if settings.redis_url:
+        try:
+            import redis
+        except ImportError:
+            print(
+                "fairwalk serve: a cluster needs the Redis client: pip install -e '.[cluster]'",
+                file=sys.stderr,
+            )
+            return 2
+        try:  # one clear line now, rather than a traceback from the app's start-up
+            redis.Redis.from_url(settings.redis_url, socket_connect_timeout=3).ping()
+        except (redis.RedisError, ValueError) as exc:
+            print(
+                f"fairwalk serve: cannot reach Redis at {settings.redis_url}: {exc}",
+                file=sys.stderr,
+            )
+            return 2
     if args.workers > 1:
         if not settings.redis_url:
             print(

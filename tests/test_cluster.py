@@ -220,3 +220,14 @@ def test_serve_workers_starts_one_cluster_of_processes_and_stops_them(
     # The second process went with the first.
     with pytest.raises(OSError), socket.create_connection(("127.0.0.1", port + 1), 0.5):
         pass
+
+
+def test_serve_names_a_redis_it_cannot_reach(tmp_path: Path) -> None:
+    port = free_port()
+    cmd = [sys.executable, "-m", "fairwalk", "serve", "--port", str(free_port()), "--data-dir",
+           str(tmp_path), "--redis", f"redis://127.0.0.1:{port}/0"]  # fmt: skip
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    proc = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2
+    assert f"cannot reach Redis at redis://127.0.0.1:{port}/0" in proc.stderr
+    assert "Traceback" not in proc.stderr
