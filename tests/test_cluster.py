@@ -117,6 +117,16 @@ def test_a_room_on_one_process_is_found_through_the_other_and_reported_when_it_d
     owners = [r["node_id"] for r in burst["rooms"]]
     assert len(owners) == 6 and owners.count("node-b") >= 2 and owners.count("node-a") >= 2
     first = next(r["room_id"] for r in burst["rooms"] if r["node_id"] == "node-a")
+    # Either process lists every room of the cluster, oldest first, with its process.
+    for node in (a, b):
+        status, listed = node.get("/v1/rooms")
+        assert status == 200 and len(listed) == 6
+        assert {r["id"]: r["node_id"] for r in listed} == {
+            r["room_id"]: r["node_id"] for r in burst["rooms"]
+        }
+        assert [r["created"] for r in listed] == sorted(r["created"] for r in listed)
+    _, page = a.get("/v1/rooms?limit=2&offset=3")
+    assert [r["id"] for r in page] == [r["id"] for r in listed[3:5]]
     # The room the bot plays in is made on B itself (``here``: no placement).
     status, room = request("POST", b.url + "/v1/rooms?here=true", {"max_players": 1})
     assert status == 201

@@ -3,12 +3,18 @@ and where a room that lives on another process is to be found."""
 
 from __future__ import annotations
 
+import asyncio
+import json
 import logging
+import urllib.parse
+import urllib.request
+from typing import Any
 
-from fastapi import APIRouter
+from fastapi import APIRouter, Request
 from fastapi.responses import RedirectResponse
 from pydantic import BaseModel, Field
 
+from server.shell.cluster import Node
 from server.shell.deps import ReaderDep, ServiceDep
 from server.shell.problems import ApiError
 from server.shell.service import Service
@@ -75,3 +81,33 @@ async def elsewhere(svc: Service, room_id: str, path: str) -> RedirectResponse |
             503, f"room {room_id} was on process {node_id}, which is gone", "room_interrupted"
         )
     return RedirectResponse(f"{node.http_url}{path}", status_code=307)
+
+
+async def others_rooms(
+    svc: Service, request: Request, query: dict[str, Any]
+) -> list[list[dict[str, Any]]]:
+    """The room lists of the other live processes, asked with the caller's own key; a
+    process that does not answer in time is left out (and logged)."""
+    assert svc.cluster is not None
+    try:
+        nodes = [n for n in await svc.cluster.nodes() if n.node_id != svc.cluster.node_id]
+    except Exception as exc:
+        raise ApiError(503, f"Redis did not answer: {exc}", "cluster_unavailable") from None
+    keys = ("authorization", "x-api-key")
+    headers = {k: v for k, v in request.headers.items() if k.lower() in keys}
+    params = urllib.parse.urlencode({k: v for k, v in query.items() if v is not None})
+
+    def fetch(url: str) -> Any:
+        req = urllib.request.Request(url, headers=headers)
+        with urllib.request.urlopen(req, timeout=2.0) as reply:
+            return json.loads(reply.read())
+
+    async def one(node: Node) -> list[dict[str, Any]]:
+        try:
+            got = await asyncio.to_thread(fetch, f"{node.http_url}/v1/rooms?{params}")
+        except (OSError, ValueError) as exc:
+            log.warning("cluster: no room list from %s: %s", node.node_id, exc)
+            return []
+        return list(got) if isinstance(got, list) else []
+
+    return list(await asyncio.gather(*(one(n) for n in nodes)))

@@ -28,9 +28,9 @@ from server.shell.deps import (
     origin_allowed,
 )
 from server.shell.problems import ApiError
-from server.shell.routes_cluster import elsewhere
+from server.shell.routes_cluster import elsewhere, others_rooms
 from server.shell.routes_spaces import refused
-from server.shell.service import BuildRefusedError, ClusterUnavailableError
+from server.shell.service import BuildRefusedError, ClusterUnavailableError, Service
 from server.shell.session import player_session, spectate
 
 router = APIRouter(prefix="/v1/rooms")
@@ -77,6 +77,8 @@ class RoomSummary(BaseModel):
     state: Literal["live", "closed", "interrupted"]
     player_count: int = Field(examples=[3])
     common_resets: int | None = Field(examples=[12], description="null for ended rooms")
+    created: float = Field(examples=[1797206849.3], description="server time, seconds")
+    node_id: str | None = Field(None, description="the process holding it, in a cluster")
 
 
 class PlayerView(BaseModel):
@@ -172,14 +174,32 @@ async def create_room(
 
 @router.get("")
 async def list_rooms(
+    request: Request,
     svc: ServiceDep,
     _: ReaderDep,
     state: Literal["live", "closed", "interrupted"] | None = None,
     limit: Annotated[int, Query(ge=1, le=500)] = 100,
     offset: Annotated[int, Query(ge=0, le=10**9)] = 0,
+    here: Annotated[bool, Query(include_in_schema=False)] = False,
 ) -> list[RoomSummary]:
-    """Rooms oldest first, ``limit`` from ``offset``, optionally in one ``state``."""
+    """Rooms oldest first, ``limit`` from ``offset``, optionally in one ``state``; in a
+    cluster, every live process's rooms (each process's first ``offset + limit``, merged)."""
+    if svc.cluster is None or here:
+        return await _local_rooms(svc, state, limit, offset)
+    wanted = offset + limit
+    rows = await _local_rooms(svc, state, wanted, 0)
+    query = {"state": state, "limit": wanted, "here": "true"}
+    for part in await others_rooms(svc, request, query):
+        rows += [RoomSummary.model_validate(r) for r in part]
+    rows.sort(key=lambda r: (r.created, r.id))
+    return rows[offset : offset + limit]
+
+
+async def _local_rooms(
+    svc: Service, state: str | None, limit: int, offset: int
+) -> list[RoomSummary]:
     stored = await asyncio.to_thread(svc.store.rooms, state, limit, offset)
+    node = svc.cluster.node_id if svc.cluster is not None else None
     out = []
     for row in stored:
         live = svc.rooms.get(row["id"])
@@ -190,6 +210,8 @@ async def list_rooms(
                 state="live" if live is not None else row["state"],
                 player_count=len(live.room.players) if live is not None else 0,
                 common_resets=live.room.common_resets if live is not None else None,
+                created=row["created"],
+                node_id=node,
             )
         )
     return out
