@@ -241,3 +241,28 @@ def test_serve_names_a_redis_it_cannot_reach(tmp_path: Path) -> None:
     assert proc.returncode == 2
     assert f"cannot reach Redis at redis://127.0.0.1:{port}/0" in proc.stderr
     assert "Traceback" not in proc.stderr
+
+
+def test_a_redis_that_lost_its_keys_is_filled_again(
+    nodes: tuple[Node, Node], redis_url: str
+) -> None:
+    import redis
+
+    a, b = nodes
+    square = {"name": "3 m", "boundary": [[0, 0], [3, 0], [3, 3], [0, 3]]}
+    status, space = request("POST", a.url + "/v1/spaces", square)
+    assert status == 201
+    status, room = request("POST", b.url + "/v1/rooms?here=true", {"max_players": 1})
+    assert status == 201
+    client = redis.Redis.from_url(redis_url, decode_responses=True)
+    client.flushall()  # as a restart without persistence would leave it
+    deadline = time.monotonic() + 5
+    while time.monotonic() < deadline:
+        _, view = a.get("/v1/cluster")
+        back = {n["node_id"] for n in view["nodes"]} == {"node-a", "node-b"}
+        if back and client.exists(f"fairwalk:space:{space['id']}") and view["rooms"]:
+            break
+        time.sleep(0.1)
+    assert {n["node_id"] for n in view["nodes"]} == {"node-a", "node-b"}
+    assert {"room_id": room["id"], "node_id": "node-b", "state": "live"} in view["rooms"]
+    assert client.exists(f"fairwalk:space:{space['id']}")  # B can seat with it again

@@ -22,7 +22,7 @@ import contextlib
 import json
 import logging
 from collections import Counter
-from collections.abc import Callable
+from collections.abc import Awaitable, Callable
 from dataclasses import asdict, dataclass, replace
 from typing import Any
 
@@ -64,6 +64,7 @@ class Cluster:
         ws_url: str,
         local: Callable[[], tuple[list[str], int]],
         *,
+        spaces: Callable[[], Awaitable[list[dict[str, Any]]]] | None = None,
         heartbeat: float = 1.0,
         ttl: float = 3.0,
     ) -> None:
@@ -79,6 +80,7 @@ class Cluster:
         self.http_url = http_url
         self.ws_url = ws_url
         self.local = local
+        self.spaces = spaces
         self.heartbeat = heartbeat
         self.ttl = ttl
         self._beating: asyncio.Task[None] | None = None
@@ -104,7 +106,14 @@ class Cluster:
 
     async def _beat(self) -> None:
         value = json.dumps(asdict(self.entry()))
-        await self.redis.set(self._key(self.node_id), value, px=int(self.ttl * 1000))
+        before = await self.redis.set(
+            self._key(self.node_id), value, px=int(self.ttl * 1000), get=True
+        )
+        if before is None and self.spaces is not None:
+            # No entry of ours: we just joined, or Redis lost its keys (a restart without
+            # persistence). Publish our spaces again so other processes can still seat.
+            for row in await self.spaces():
+                await self.share_space(row)
         placed = await self.redis.hgetall(ROOMS)
         # This process's rooms read after the hash, with no await between: a room made
         # meanwhile is in both or in neither, never taken for one that closed.

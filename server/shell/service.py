@@ -120,6 +120,15 @@ class Service:
         self._free_tasks: set[asyncio.Task[Any]] = set()
         self.interrupted_at_start = self.store.mark_interrupted(self.now())
 
+    async def _stored_spaces(self) -> list[dict[str, Any]]:
+        """Every space this process stores, as full rows (for the cluster to share)."""
+
+        def read() -> list[dict[str, Any]]:
+            rows = (self.store.space(s["id"]) for s in self.store.spaces())
+            return [r for r in rows if r is not None]
+
+        return await asyncio.to_thread(read)
+
     def now(self) -> float:
         """Server time: wall-clock seconds, advancing monotonically."""
         return self._t0_wall + (time.monotonic() - self._t0_mono)
@@ -136,6 +145,7 @@ class Service:
                 http_url,
                 "ws" + http_url.removeprefix("http"),
                 lambda: (list(self.rooms), sum(len(r.room.players) for r in self.rooms.values())),
+                spaces=self._stored_spaces,
             )
             await self.cluster.start()
         self.decisions.warm()
