@@ -44,6 +44,8 @@ class ErrorCode(enum.StrEnum):
     PROPS_TOO_LARGE = "props_too_large"
     PROPS_CONFLICT = "props_conflict"
     RESET_MISSED = "reset_missed"
+    ROOM_INTERRUPTED = "room_interrupted"
+    ROOM_ELSEWHERE = "room_elsewhere"
 
 
 class CloseCode(enum.IntEnum):
@@ -60,6 +62,8 @@ class CloseCode(enum.IntEnum):
     RATE_LIMITED = 4008
     REPLACED = 4009  # the same player connected again with their reconnect token
     ROOM_CLOSED = 4010
+    ROOM_INTERRUPTED = 4011  # a cluster's process holding the room is gone
+    ROOM_ELSEWHERE = 4012  # a cluster's other process holds the room: the message says where
 
 
 class ServerError(Exception):

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import asyncio
+import contextlib
+import json
 import os
 import shutil
 import signal
@@ -15,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+import websockets
 
 from clients.http import request
 from clients.sim_client.bot import Bot
@@ -102,6 +105,20 @@ def nodes(redis_url: str, tmp_path: Path) -> Iterator[tuple[Node, Node]]:
         a.stop()
 
 
+def refused(url: str) -> tuple[str, int]:
+    """The error code and close code a player socket at ``url`` is refused with."""
+
+    async def go() -> tuple[str, int]:
+        async with websockets.connect(url, open_timeout=5) as ws:
+            error = json.loads(await asyncio.wait_for(ws.recv(), 5))
+            with contextlib.suppress(websockets.ConnectionClosed):
+                await asyncio.wait_for(ws.recv(), 5)
+            assert ws.close_code is not None
+            return str(error["code"]), int(ws.close_code)
+
+    return asyncio.run(go())
+
+
 def test_a_room_on_one_process_is_found_through_the_other_and_reported_when_it_dies(
     nodes: tuple[Node, Node],
 ) -> None:
@@ -144,6 +161,9 @@ def test_a_room_on_one_process_is_found_through_the_other_and_reported_when_it_d
     assert b.get(f"/v1/rooms/{on_b}")[1]["state"] == "closed"
     status, log = a.get(f"/v1/rooms/{rid}/events")
     assert status == 200 and "room_created" in str(log)  # one line of JSON lines: parsed
+    # A player socket opened on A for B's room is told where the room is (4012).
+    ws_a = a.url.replace("http://", "ws://")
+    assert refused(f"{ws_a}/v1/rooms/{rid}/ws") == ("room_elsewhere", 4012)
     killed: list[float] = []
 
     async def walk() -> Bot:
@@ -160,6 +180,8 @@ def test_a_room_on_one_process_is_found_through_the_other_and_reported_when_it_d
         return bot
 
     bot = asyncio.run(asyncio.wait_for(walk(), 40))
+    # A reconnect through A now gets a clear close code: the room's process is gone.
+    assert refused(f"{ws_a}/v1/rooms/{rid}/ws") == ("room_interrupted", 4011)
     # B's log lives in B's SQLite: with B gone, A says so rather than "no such room".
     status, problem = a.get(f"/v1/rooms/{rid}/events")
     assert status == 503 and problem["code"] == "room_interrupted"

@@ -127,9 +127,7 @@ async def player_session(service: Service, websocket: WebSocket, room_id: str) -
     await websocket.accept()
     live = service.rooms.get(room_id)
     if live is None:
-        await _refuse(
-            websocket, ErrorCode.ROOM_CLOSED, "no live room with that id", CloseCode.ROOM_CLOSED
-        )
+        await _refuse(websocket, *await _not_here(service, room_id))
         return
     try:
         raw = await asyncio.wait_for(_receive_frame(websocket), service.settings.hello_timeout)
@@ -234,6 +232,28 @@ async def _receive_frame(ws: WebSocket) -> str | bytes | None:
         return str(text)
     data = message.get("bytes")
     return bytes(data) if data is not None else b""
+
+
+async def _not_here(service: Service, room_id: str) -> tuple[ErrorCode, str, int]:
+    """Why a socket for a room this process does not hold is refused: in a cluster, the
+    room's process is gone (4011), or another holds it (4012, its socket's URL in the
+    message); else the room is closed (4010)."""
+    if service.cluster is not None:
+        with contextlib.suppress(Exception):  # Redis away: say what this process knows
+            node_id, node = await service.cluster.owner(room_id)
+            if node_id is not None and node_id != service.cluster.node_id:
+                if node is None:
+                    return (
+                        ErrorCode.ROOM_INTERRUPTED,
+                        f"room {room_id} was on process {node_id}, which is gone",
+                        CloseCode.ROOM_INTERRUPTED,
+                    )
+                return (
+                    ErrorCode.ROOM_ELSEWHERE,
+                    f"room {room_id} is on process {node_id}: {node.ws_url}/v1/rooms/{room_id}/ws",
+                    CloseCode.ROOM_ELSEWHERE,
+                )
+    return ErrorCode.ROOM_CLOSED, "no live room with that id", CloseCode.ROOM_CLOSED
 
 
 async def _refuse(ws: WebSocket, code: ErrorCode, message: str, close: int) -> None:
