@@ -21,8 +21,9 @@ import base64
 import contextlib
 import json
 import logging
+import threading
 from collections import Counter
-from collections.abc import Awaitable, Callable
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, replace
 from typing import Any
 
@@ -64,17 +65,22 @@ class Cluster:
         ws_url: str,
         local: Callable[[], tuple[list[str], int]],
         *,
-        spaces: Callable[[], Awaitable[list[dict[str, Any]]]] | None = None,
+        spaces: Callable[[], list[dict[str, Any]]] | None = None,
         heartbeat: float = 1.0,
         ttl: float = 3.0,
     ) -> None:
+        import redis
         import redis.asyncio
 
         # Short timeouts: a Redis that does not answer must not hold a request (or a
         # heartbeat) for long; the callers fall back to this process alone.
-        self.redis = redis.asyncio.from_url(
-            url, decode_responses=True, socket_timeout=1.0, socket_connect_timeout=1.0
-        )
+        options: dict[str, Any] = {
+            "decode_responses": True, "socket_timeout": 1.0, "socket_connect_timeout": 1.0,
+        }  # fmt: skip
+        self.redis = redis.asyncio.from_url(url, **options)
+        # The heartbeat has its own thread and connection: a busy or stalled event loop
+        # (a worker pool starting on a loaded machine) must not let the entry expire.
+        self._beat_redis = redis.Redis.from_url(url, **options)
         self.url = url
         self.node_id = node_id
         self.http_url = http_url
@@ -83,53 +89,64 @@ class Cluster:
         self.spaces = spaces
         self.heartbeat = heartbeat
         self.ttl = ttl
-        self._beating: asyncio.Task[None] | None = None
+        self._stopping = threading.Event()
+        self._beating: threading.Thread | None = None
 
     async def start(self) -> None:
         """Join: the first entry is written before the service takes requests."""
-        await self._beat()
-        self._beating = asyncio.create_task(self._beat_loop(), name="fairwalk-heartbeat")
+        await asyncio.to_thread(self._beat)
+        self._beating = threading.Thread(
+            target=self._beat_loop, name="fairwalk-heartbeat", daemon=True
+        )
+        self._beating.start()
 
     async def stop(self) -> None:
         """Leave: this process's entry goes at once (its rooms read as interrupted)."""
+        self._stopping.set()
         if self._beating is not None:
-            self._beating.cancel()
-            with contextlib.suppress(asyncio.CancelledError):
-                await self._beating
+            await asyncio.to_thread(self._beating.join, 5.0)
         with contextlib.suppress(Exception):
             await self.redis.delete(self._key(self.node_id))
         await self.redis.aclose()
+        self._beat_redis.close()
 
     def entry(self) -> Node:
-        rooms, players = self.local()
+        rooms, players = self._local()
         return Node(self.node_id, self.http_url, self.ws_url, len(rooms), players)
 
-    async def _beat(self) -> None:
+    def _local(self) -> tuple[list[str], int]:
+        """``local()``, read from the heartbeat's thread too: a room made or closed while
+        it is read makes the read start again."""
+        while True:
+            try:
+                return self.local()
+            except RuntimeError:  # dictionary changed size during iteration
+                continue
+
+    def _beat(self) -> None:
+        r = self._beat_redis
         value = json.dumps(asdict(self.entry()))
-        before = await self.redis.set(
-            self._key(self.node_id), value, px=int(self.ttl * 1000), get=True
-        )
+        before = r.set(self._key(self.node_id), value, px=int(self.ttl * 1000), get=True)
         if before is None and self.spaces is not None:
             # No entry of ours: we just joined, or Redis lost its keys (a restart without
             # persistence). Publish our spaces again so other processes can still seat.
-            for row in await self.spaces():
-                await self.share_space(row)
-        placed = await self.redis.hgetall(ROOMS)
-        # This process's rooms read after the hash, with no await between: a room made
-        # meanwhile is in both or in neither, never taken for one that closed.
-        rooms = set(self.local()[0])
-        gone = [r for r, n in placed.items() if n == self.node_id and r not in rooms]
-        missing = [r for r in rooms if placed.get(r) != self.node_id]
+            for row in self.spaces():
+                self._share(r, row)
+        placed: dict[str, str] = r.hgetall(ROOMS)  # type: ignore[assignment]
+        # This process's rooms read after the hash: a room made meanwhile is in neither
+        # (or both), never taken for one that closed.
+        rooms = set(self._local()[0])
+        gone = [k for k, n in placed.items() if n == self.node_id and k not in rooms]
+        missing = [k for k in rooms if placed.get(k) != self.node_id]
         if gone:
-            await self.redis.hdel(ROOMS, *gone)
+            r.hdel(ROOMS, *gone)
         if missing:
-            await self.redis.hset(ROOMS, items=[x for r in missing for x in (r, self.node_id)])
+            r.hset(ROOMS, items=[x for k in missing for x in (k, self.node_id)])
 
-    async def _beat_loop(self) -> None:
-        while True:
-            await asyncio.sleep(self.heartbeat)
+    def _beat_loop(self) -> None:
+        while not self._stopping.wait(self.heartbeat):
             try:
-                await self._beat()
+                self._beat()
             except Exception as exc:  # Redis away for a moment: try again next beat
                 log.warning("cluster heartbeat failed: %s", exc)
 
@@ -198,11 +215,14 @@ class Cluster:
 
     async def share_space(self, row: dict[str, Any]) -> None:
         """Publish a stored space (a :meth:`Store.space` row) for the other processes."""
-        data = {**row, "table": base64.b64encode(row["table"]).decode()}
         try:
-            await self.redis.set(f"{PREFIX}space:{row['id']}", json.dumps(data))
+            await self.redis.set(f"{PREFIX}space:{row['id']}", _space_json(row))
         except Exception as exc:
             log.warning("cluster: space %s not shared: %s", row["id"], exc)
+
+    @staticmethod
+    def _share(r: Any, row: dict[str, Any]) -> None:
+        r.set(f"{PREFIX}space:{row['id']}", _space_json(row))
 
     async def shared_space(self, space_id: str) -> dict[str, Any] | None:
         """A space another process stored, as a :meth:`Store.space` row, or None."""
@@ -219,3 +239,7 @@ class Cluster:
             await self.redis.delete(f"{PREFIX}space:{space_id}")
         except Exception as exc:
             log.warning("cluster: space %s not withdrawn: %s", space_id, exc)
+
+
+def _space_json(row: dict[str, Any]) -> str:
+    return json.dumps({**row, "table": base64.b64encode(row["table"]).decode()})

@@ -120,14 +120,11 @@ class Service:
         self._free_tasks: set[asyncio.Task[Any]] = set()
         self.interrupted_at_start = self.store.mark_interrupted(self.now())
 
-    async def _stored_spaces(self) -> list[dict[str, Any]]:
-        """Every space this process stores, as full rows (for the cluster to share)."""
-
-        def read() -> list[dict[str, Any]]:
-            rows = (self.store.space(s["id"]) for s in self.store.spaces())
-            return [r for r in rows if r is not None]
-
-        return await asyncio.to_thread(read)
+    def _stored_spaces(self) -> list[dict[str, Any]]:
+        """Every space this process stores, as full rows (the cluster's heartbeat thread
+        shares them again when Redis has lost them)."""
+        rows = (self.store.space(s["id"]) for s in self.store.spaces())
+        return [r for r in rows if r is not None]
 
     def now(self) -> float:
         """Server time: wall-clock seconds, advancing monotonically."""
@@ -136,6 +133,9 @@ class Service:
     # -- life cycle ----------------------------------------------------------------------
 
     async def start(self) -> None:
+        # Workers first: starting them can hold this thread for a while on a busy machine,
+        # and a cluster entry written before that could expire before its next heartbeat.
+        self.decisions.warm()
         s = self.settings
         if s.redis_url:
             http_url = (s.public_url or f"http://{s.host}:{s.port}").rstrip("/")
@@ -148,7 +148,6 @@ class Service:
                 spaces=self._stored_spaces,
             )
             await self.cluster.start()
-        self.decisions.warm()
         self._ticker = asyncio.create_task(self._tick_loop(), name="fairwalk-tick")
         self._syncer = asyncio.create_task(self._sync_loop(), name="fairwalk-world")
 
