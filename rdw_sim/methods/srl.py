@@ -198,22 +198,29 @@ class SRL(SteeringMethod):
             out[:, j] = policy.act(observations[:, j])
         return out
 
-    def observations(self, batch: Batch) -> FloatArray:
-        """What a decision now sees, ``(T, n, 30)``: the history (restarted for trials whose
-        reset has ended since the last step) with the current state appended."""
-        # A reset has ended since: one began (even one that began and ended in a step).
+    def restart_after_resets(self, batch: Batch) -> None:
+        """Restart the history of trials whose reset has ended since the last step: one
+        began (even one that began and ended within a step) and none is open now."""
         ended = (batch.common != self.resets_seen) & ~batch.in_reset
         self.resets_seen = np.where(batch.in_reset, self.resets_seen, batch.common)
         if ended.any():
             self.restart(batch, np.broadcast_to(ended[:, None], batch.shape))
+
+    def observations(self, batch: Batch) -> FloatArray:
+        """What a decision now sees, ``(T, n, 30)``: the history (restarted after a reset)
+        with the current state appended."""
+        self.restart_after_resets(batch)
         seen = np.concatenate([self.history[:, :, 1:], self.states(batch)[:, :, None]], axis=2)
         return seen.reshape(*batch.shape, OBSERVATION_SIZE)
 
     def steer(self, batch: Batch, dt: float) -> tuple[FloatArray, FloatArray]:
-        obs = self.observations(batch)
+        # Every step notices a reset's end; only the decision steps (one in 8) build what
+        # the policy sees.
+        self.restart_after_resets(batch)
         due = is_moving(batch) & (self.steps % self.every == 0)
         self.steps += 1
         if due.any():
+            obs = self.observations(batch)
             self.history[due] = obs[due].reshape(-1, HISTORY, 3)
             self.gains[due] = map_actions(self.decide(obs), batch.params)[due]
         g_t, g_r, g_c = self.gains[..., 0], self.gains[..., 1], self.gains[..., 2]

@@ -81,7 +81,6 @@ class Cluster:
         # The heartbeat has its own thread and connection: a busy or stalled event loop
         # (a worker pool starting on a loaded machine) must not let the entry expire.
         self._beat_redis = redis.Redis.from_url(url, **options)
-        self.url = url
         self.node_id = node_id
         self.http_url = http_url
         self.ws_url = ws_url

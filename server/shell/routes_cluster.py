@@ -4,16 +4,16 @@ and where a room that lives on another process is to be found."""
 from __future__ import annotations
 
 import asyncio
-import json
 import logging
 import urllib.parse
-import urllib.request
 from typing import Any
 
 from fastapi import APIRouter, Request
 from fastapi.responses import RedirectResponse
 from pydantic import BaseModel, Field
 
+from clients.errors import ClientError
+from clients.http import request as http_request
 from server.shell.cluster import Node
 from server.shell.deps import ReaderDep, ServiceDep
 from server.shell.problems import ApiError
@@ -97,17 +97,17 @@ async def others_rooms(
     headers = {k: v for k, v in request.headers.items() if k.lower() in keys}
     params = urllib.parse.urlencode({k: v for k, v in query.items() if v is not None})
 
-    def fetch(url: str) -> Any:
-        req = urllib.request.Request(url, headers=headers)
-        with urllib.request.urlopen(req, timeout=2.0) as reply:
-            return json.loads(reply.read())
-
     async def one(node: Node) -> list[dict[str, Any]]:
+        url = f"{node.http_url}/v1/rooms?{params}"
         try:
-            got = await asyncio.to_thread(fetch, f"{node.http_url}/v1/rooms?{params}")
-        except (OSError, ValueError) as exc:
-            log.warning("cluster: no room list from %s: %s", node.node_id, exc)
+            status, got = await asyncio.to_thread(
+                http_request, "GET", url, headers=headers, timeout=2.0
+            )
+        except ClientError as exc:
+            got, status = str(exc), 0
+        if status != 200 or not isinstance(got, list):
+            log.warning("cluster: no room list from %s: %s %s", node.node_id, status, got)
             return []
-        return list(got) if isinstance(got, list) else []
+        return got
 
     return list(await asyncio.gather(*(one(n) for n in nodes)))
