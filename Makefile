@@ -9,17 +9,24 @@ TEST_STAMP := $(VENV)/.test-installed
 # Browser tests drive Debian's Chromium (Playwright with executable_path: no download).
 SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 
+# uv installs in seconds what pip takes half a minute for; it is pinned like any dependency.
+UV := $(BIN)/uv --quiet
+# Where the environment asks Python not to write bytecode, every test's server process would
+# compile the project's sources again; the suite starts dozens of them.
+unexport PYTHONDONTWRITEBYTECODE
+
 $(VENV)/bin/python:
 	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet uv==0.13.14
 
 # The service alone needs only the package; the checks add the dev, experiment and cluster
 # extras.
 $(RUN_STAMP): pyproject.toml $(VENV)/bin/python
-	$(BIN)/python -m pip install --quiet -e .
+	$(UV) pip install --compile-bytecode --python $(BIN)/python -e .
 	touch $(RUN_STAMP)
 
 $(TEST_STAMP): pyproject.toml $(VENV)/bin/python
-	$(BIN)/python -m pip install --quiet -e '.[dev,experiments,cluster]'
+	$(UV) pip install --compile-bytecode --python $(BIN)/python -e '.[dev,experiments,cluster]'
 	touch $(TEST_STAMP) $(RUN_STAMP)
 
 run: $(RUN_STAMP)
