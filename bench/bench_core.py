@@ -12,6 +12,7 @@ import time
 import numpy as np
 
 from rdw_core import ControllerParams, MultiUserController, PhysicalSpace, SkeletonTable, UserState
+from rdw_core.contact import contact_distance, contact_distance_reference
 from rdw_core.timespan import max_walk_time
 from rdw_sim.methods.fairwalk import turn_rotation_gain
 
@@ -66,6 +67,24 @@ def bench_max_walk_time() -> None:
         rate = len(p) / statistics.median(runs)
         print(
             f"max_walk_time        {name:<28} {rate:12,.0f} poses/s ({2 * P.k + 1} candidates each)"
+        )
+
+
+def bench_contact_kernel() -> None:
+    """The compiled contact kernel against its numpy reference, on the same poses."""
+    rng = np.random.default_rng(3)
+    for space in (OBSTACLE_ROOM, SQUARE):
+        cl = space.clearance(P.buffer)
+        x0, y0, x1, y1 = space.walkable.bounds
+        xy = rng.uniform((x0, y0), (x1, y1), (2_000, 2))
+        args = (xy[:, 0:1], xy[:, 1:2], rng.uniform(0, 2 * np.pi, (2_000, 1)), P.curvatures)
+        contact_distance(cl, *args)  # compiled (or loaded) before timing
+        fast = statistics.median(timed(lambda c=cl, a=args: contact_distance(c, *a), 7))
+        slow = statistics.median(timed(lambda c=cl, a=args: contact_distance_reference(c, *a), 7))
+        paths = 2_000 * len(P.curvatures)
+        print(
+            f"contact_distance     {space.name:<28} {paths / fast:12,.0f} paths/s compiled,"
+            f" {paths / slow:10,.0f} numpy: {slow / fast:4.1f}x"
         )
 
 
@@ -129,6 +148,7 @@ def bench_turns() -> None:
 
 if __name__ == "__main__":
     bench_tables()
+    bench_contact_kernel()
     bench_max_walk_time()
     bench_decisions()
     bench_turns()

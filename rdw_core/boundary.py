@@ -72,6 +72,41 @@ class KernelArrays:
         return KernelArrays(*(grow(getattr(self, f.name)) for f in fields(self)))
 
 
+@dataclass(frozen=True)
+class PackedGeometry:
+    """One or more rooms' edges and reflex corners as ``(G, E)`` and ``(G, R)`` C arrays,
+    room ``g`` using its first ``edge_count[g]`` and ``reflex_count[g]``: what the compiled
+    contact kernel (:mod:`rdw_core.contact_kernel`) reads."""
+
+    edge_ax: FloatArray
+    edge_ay: FloatArray
+    edge_dx: FloatArray
+    edge_dy: FloatArray
+    edge_nx: FloatArray
+    edge_ny: FloatArray
+    edge_len2: FloatArray
+    edge_count: npt.NDArray[np.intp]
+    reflex_x: FloatArray
+    reflex_y: FloatArray
+    reflex_count: npt.NDArray[np.intp]
+
+    @classmethod
+    def of(
+        cls, geo: KernelArrays, edge_count: list[int], reflex_count: list[int]
+    ) -> PackedGeometry:
+        g = len(edge_count)
+
+        def rows(arr: FloatArray) -> FloatArray:
+            return np.ascontiguousarray(np.reshape(arr, (g, -1)), dtype=np.float64)
+
+        return cls(
+            rows(geo.edge_ax), rows(geo.edge_ay), rows(geo.edge_dx), rows(geo.edge_dy),
+            rows(geo.edge_nx), rows(geo.edge_ny), rows(geo.edge_len2),
+            np.array(edge_count, dtype=np.intp), rows(geo.reflex_x), rows(geo.reflex_y),
+            np.array(reflex_count, dtype=np.intp),
+        )  # fmt: skip
+
+
 def reset_due(
     geo: KernelArrays, buffer: float, x: Any, y: Any, heading: Any, inside: Any
 ) -> BoolArray:
@@ -125,6 +160,7 @@ class Clearance:
         "edge_len2",
         "edge_n",
         "offset_a",
+        "packed",
         "reflex",
         "region",
         "rule_vertices",
@@ -147,6 +183,7 @@ class Clearance:
             self.edge_a, self.edge_d, self.edge_n, self.edge_len2, self.reflex,
             self.rule_vertices, np.ones(len(self.edge_a), dtype=bool),
         )  # fmt: skip
+        self.packed = PackedGeometry.of(self._arrays, [len(self.edge_a)], [len(self.reflex)])
         # Plain-float rows for the one-pose check the room server runs on every pose.
         self._edge_rows = [
             (float(a[0]), float(a[1]), float(d[0]), float(d[1]), float(n[0]), float(n[1]),
@@ -293,7 +330,7 @@ class ClearanceStack:
     :meth:`kernel_arrays` expands it for poses with the room index on the first axis.
     """
 
-    __slots__ = ("arrays", "buffer", "members")
+    __slots__ = ("arrays", "buffer", "members", "packed")
 
     def __init__(self, members: tuple[Clearance, ...]) -> None:
         if not members:
@@ -324,6 +361,9 @@ class ClearanceStack:
             rule[i, : len(m.rule_vertices)] = m.rule_vertices
             valid[i, :ne] = True
         self.arrays = _arrays(a, d, nrm, len2, reflex, rule, valid)
+        self.packed = PackedGeometry.of(
+            self.arrays, [len(m.edge_a) for m in members], [len(m.reflex) for m in members]
+        )
 
     def kernel_arrays(self, ndim: int) -> KernelArrays:
         return self.arrays.expanded(max(ndim, 1))

@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 
 from rdw_core.boundary import Clearance, ClearanceStack, KernelArrays
+from rdw_core.errors import RdwError
 from rdw_core.params import FloatArray
 
 _TINY_CURVATURE = 1e-12
@@ -51,6 +52,41 @@ def contact_distance(
     never triggers (a full circle that stays clear) gives ``inf``. A pose outside the
     walkable region, or already due, gives ``0``.
     """
+    x, y, heading, k = np.broadcast_arrays(
+        *(np.asarray(a, dtype=np.float64) for a in (x, y, heading, curvature))
+    )
+    geo = clearance.packed
+    if isinstance(clearance, ClearanceStack):
+        if x.ndim == 0 or x.shape[0] != len(clearance.members):
+            raise RdwError("poses for a stack need the space index on their first axis")
+        group = np.broadcast_to(
+            np.arange(x.shape[0]).reshape((-1,) + (1,) * (x.ndim - 1)), x.shape
+        ).ravel()
+    else:
+        group = np.zeros(x.size, dtype=np.intp)
+    # Imported here, not at the top: numba costs half a second to import, which processes
+    # that never trace a path (bots, the command line) should not pay.
+    from rdw_core.contact_kernel import contact_lengths
+
+    out, due = contact_lengths(
+        x.ravel(), y.ravel(), heading.ravel(), k.ravel(), group,
+        geo.edge_ax, geo.edge_ay, geo.edge_dx, geo.edge_dy, geo.edge_nx, geo.edge_ny,
+        geo.edge_len2, geo.edge_count, geo.reflex_x, geo.reflex_y, geo.reflex_count,
+        clearance.buffer,
+    )  # fmt: skip
+    inside = clearance.inside(x, y)
+    return np.asarray(np.where(due.reshape(x.shape) | ~inside, 0.0, out.reshape(x.shape)))
+
+
+def contact_distance_reference(
+    clearance: Clearance | ClearanceStack,
+    x: Any,
+    y: Any,
+    heading: Any,
+    curvature: Any,
+) -> FloatArray:
+    """:func:`contact_distance` in numpy over (poses, edges) arrays: the reference the
+    compiled kernel (:mod:`rdw_core.contact_kernel`) is tested against."""
     x = np.asarray(x, dtype=np.float64)
     y = np.asarray(y, dtype=np.float64)
     heading = np.asarray(heading, dtype=np.float64)

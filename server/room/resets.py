@@ -13,7 +13,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from rdw_core.contact import contact_distance
+from rdw_core.contact import contact_distance_reference
 from rdw_core.controller import Decision
 from rdw_core.skeleton import SkeletonTable
 from server.errors import ErrorCode, ProtocolError
@@ -139,9 +139,12 @@ def _late(room: RoomState, reset_id: int, decisions: Sequence[Decision]) -> list
 
 def safe_heading(table: SkeletonTable, buffer: float, x: float, y: float) -> float:
     """The table's heading with the longest straight walk from ``(x, y)``: one contact
-    query per heading (the fallback walks straight, with neutral gains)."""
+    query per heading (the fallback walks straight, with neutral gains).
+
+    Traced in numpy: a few dozen paths cost well under a millisecond there, and the room
+    server's own process then never loads the compiled kernel (its workers do)."""
     headings = table.headings
-    lengths = contact_distance(
+    lengths = contact_distance_reference(
         table.space.clearance(buffer), x, y, headings, np.zeros_like(headings)
     )
     if lengths.max() > 0:

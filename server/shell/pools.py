@@ -19,11 +19,12 @@ import pebble
 
 from server.shell import workers
 
-# forkserver: workers are forked from a clean process that has imported the controller
-# once, never from the service's own (which holds threads and sockets).
+# forkserver: workers are forked from a clean process that has imported the controller and
+# compiled its kernel once (worker_preload.py), never from the service's own (which holds
+# threads and sockets).
 log = logging.getLogger("fairwalk")
 _CONTEXT = multiprocessing.get_context("forkserver")
-_CONTEXT.set_forkserver_preload(["server.shell.workers"])
+_CONTEXT.set_forkserver_preload(["server.shell.worker_preload"])
 
 
 class PoolFullError(Exception):

@@ -1,0 +1,11 @@
+"""What the worker processes' forkserver imports before it forks any of them (pools.py).
+
+The tasks' module, and the contact kernel compiled (or loaded from numba's cache) once
+here: every worker inherits both, so none pays for them again and no first decision waits
+for the compiler. The service's own process never loads numba.
+"""
+
+from rdw_core import contact_kernel
+from server.shell import workers  # noqa: F401  (imported for the workers to inherit)
+
+contact_kernel.compile_now()

@@ -1,0 +1,91 @@
+"""The compiled contact kernel against its numpy reference (rdw_core.contact).
+
+The two compute the same formulas; numpy's own arctan2 and hypot differ from the C
+library's by an ulp now and then, so lengths are compared to a relative 1e-12, while which
+paths are due at once (0) and which never trigger (inf) must agree exactly.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+import pytest
+
+from rdw_core.boundary import stack_clearances
+from rdw_core.contact import contact_distance, contact_distance_reference
+from rdw_core.errors import RdwError
+from rdw_core.params import ControllerParams
+from rdw_core.space import PhysicalSpace
+from tests.spaces import disc, holed, irregular, l_shape, square
+
+P = ControllerParams()
+
+
+def agree(fast: np.ndarray, slow: np.ndarray) -> None:
+    assert fast.shape == slow.shape
+    np.testing.assert_array_equal(fast == 0.0, slow == 0.0)
+    np.testing.assert_array_equal(np.isinf(fast), np.isinf(slow))
+    finite = np.isfinite(slow)
+    np.testing.assert_allclose(fast[finite], slow[finite], rtol=1e-12, atol=1e-12)
+
+
+def poses_near_walls(space: PhysicalSpace, n: int, rng: np.random.Generator) -> np.ndarray:
+    """Half the poses within a few buffers of an edge (where due-at-start, turn-backs and
+    corner circles decide), half anywhere in the bounding box (outside included)."""
+    cl = space.clearance(P.buffer)
+    edge = rng.integers(len(cl.edge_a), size=n // 2)
+    t = rng.uniform(0, 1, n // 2)[:, None]
+    off = rng.uniform(-0.5, 3, n // 2)[:, None] * P.buffer
+    near = cl.edge_a[edge] + t * cl.edge_d[edge] + off * cl.edge_n[edge]
+    x0, y0, x1, y1 = space.walkable.bounds
+    anywhere = rng.uniform((x0 - 0.3, y0 - 0.3), (x1 + 0.3, y1 + 0.3), (n - n // 2, 2))
+    xy = np.concatenate([near, anywhere])
+    return np.asarray(np.c_[xy, rng.uniform(-2 * np.pi, 2 * np.pi, n)])
+
+
+@pytest.mark.parametrize("make", [square, disc, l_shape, holed, irregular])
+def test_every_candidate_path_agrees_with_the_reference(make: Callable[[], PhysicalSpace]) -> None:
+    space = make()
+    rng = np.random.default_rng(7)
+    poses = poses_near_walls(space, 600, rng)
+    cl = space.clearance(P.buffer)
+    args = (poses[:, 0:1], poses[:, 1:2], poses[:, 2:3], P.curvatures[None, :])
+    fast = contact_distance(cl, *args)
+    agree(fast, contact_distance_reference(cl, *args))
+    # The cases that matter are all there: due at once, clear for a whole circle, and hits.
+    assert (fast == 0).any() and np.isfinite(fast).any() and (fast > 0).any()
+
+
+def test_one_curvature_per_pose_and_scalars_agree() -> None:
+    cl = l_shape().clearance(P.buffer)
+    rng = np.random.default_rng(3)
+    poses = poses_near_walls(l_shape(), 400, rng)
+    k = rng.choice(P.curvatures, len(poses))
+    agree(
+        contact_distance(cl, poses[:, 0], poses[:, 1], poses[:, 2], k),
+        contact_distance_reference(cl, poses[:, 0], poses[:, 1], poses[:, 2], k),
+    )
+    one = contact_distance(cl, 1.0, 1.0, 0.3, 0.1)
+    assert one.shape == () and one == pytest.approx(
+        float(contact_distance_reference(cl, 1.0, 1.0, 0.3, 0.1)), rel=1e-12
+    )
+
+
+def test_a_stack_of_rooms_agrees_room_by_room() -> None:
+    spaces = (square(), holed(), irregular())
+    stack = stack_clearances(tuple(s.clearance(P.buffer) for s in spaces))
+    rng = np.random.default_rng(11)
+    poses = np.stack([poses_near_walls(s, 200, rng) for s in spaces])  # (G, N, 3)
+    args = (poses[..., 0:1], poses[..., 1:2], poses[..., 2:3], P.curvatures)
+    fast = contact_distance(stack, *args)
+    agree(fast, contact_distance_reference(stack, *args))
+    for g, s in enumerate(spaces):
+        x, y, h = (a[g] for a in args[:3])
+        agree(fast[g], contact_distance(s.clearance(P.buffer), x, y, h, P.curvatures))
+
+
+def test_a_stack_needs_the_room_index_first() -> None:
+    stack = stack_clearances((square().clearance(P.buffer), holed().clearance(P.buffer)))
+    with pytest.raises(RdwError, match="space index on their first axis"):
+        contact_distance(stack, np.ones(3), np.ones(3), np.zeros(3), 0.0)
