@@ -161,6 +161,11 @@ def test_a_room_on_one_process_is_found_through_the_other_and_reported_when_it_d
     assert b.get(f"/v1/rooms/{on_b}")[1]["state"] == "closed"
     status, log = a.get(f"/v1/rooms/{rid}/events")
     assert status == 200 and "room_created" in str(log)  # one line of JSON lines: parsed
+    # A closed room is no longer in the room hash, but its log is still found on B.
+    _, after_close = a.get("/v1/cluster")
+    assert on_b not in {r["room_id"] for r in after_close["rooms"]}
+    status, log = a.get(f"/v1/rooms/{on_b}/events")
+    assert status == 200 and "room_created" in str(log)
     # A player socket opened on A for B's room is told where the room is (4012).
     ws_a = a.url.replace("http://", "ws://")
     assert refused(f"{ws_a}/v1/rooms/{rid}/ws") == ("room_elsewhere", 4012)
@@ -182,9 +187,12 @@ def test_a_room_on_one_process_is_found_through_the_other_and_reported_when_it_d
     bot = asyncio.run(asyncio.wait_for(walk(), 40))
     # A reconnect through A now gets a clear close code: the room's process is gone.
     assert refused(f"{ws_a}/v1/rooms/{rid}/ws") == ("room_interrupted", 4011)
-    # B's log lives in B's SQLite: with B gone, A says so rather than "no such room".
-    status, problem = a.get(f"/v1/rooms/{rid}/events")
-    assert status == 503 and problem["code"] == "room_interrupted"
+    # B's logs live in B's SQLite: with B gone, A says so rather than "no such room",
+    # for the interrupted room and for the one closed before.
+    for gone in (rid, on_b):
+        status, problem = a.get(f"/v1/rooms/{gone}/events")
+        assert status == 503 and problem["code"] == "log_unavailable"
+        assert "node-b" in problem["detail"]
     assert bot._ws_url.startswith(f"ws://127.0.0.1:{b.port}/")
     assert bot.stats.resets >= 1 and bot.stats.resumes >= 1
     assert bot.stats.room_gone == "room_interrupted" and bot.stats.room_gone_at is not None
@@ -276,15 +284,22 @@ def test_a_redis_that_lost_its_keys_is_filled_again(
     assert status == 201
     status, room = request("POST", b.url + "/v1/rooms?here=true", {"max_players": 1})
     assert status == 201
+    status, closed = request("POST", b.url + "/v1/rooms?here=true", {"max_players": 1})
+    assert status == 201 and request("DELETE", f"{b.url}/v1/rooms/{closed['id']}")[0] == 204
     client = redis.Redis.from_url(redis_url, decode_responses=True)
     client.flushall()  # as a restart without persistence would leave it
     deadline = time.monotonic() + 5
     while time.monotonic() < deadline:
         _, view = a.get("/v1/cluster")
         back = {n["node_id"] for n in view["nodes"]} == {"node-a", "node-b"}
-        if back and client.exists(f"fairwalk:space:{space['id']}") and view["rooms"]:
+        logs = client.hget("fairwalk:logs", closed["id"])
+        if back and client.exists(f"fairwalk:space:{space['id']}") and view["rooms"] and logs:
             break
         time.sleep(0.1)
     assert {n["node_id"] for n in view["nodes"]} == {"node-a", "node-b"}
     assert {"room_id": room["id"], "node_id": "node-b", "state": "live"} in view["rooms"]
     assert client.exists(f"fairwalk:space:{space['id']}")  # B can seat with it again
+    # Where the logs are is published again too, the closed room's included.
+    assert client.hget("fairwalk:logs", closed["id"]) == "node-b"
+    status, log = a.get(f"/v1/rooms/{closed['id']}/events")
+    assert status == 200 and "room_created" in str(log)

@@ -10,8 +10,13 @@ Spaces are shared the same way: a process that stores a space also writes it (la
 table) to Redis, and a process asked for a space it does not have reads it from there and
 keeps a copy in its own store, so a table built once is used everywhere.
 
+Event logs stay in the SQLite store of the process that held the room; the ``logs`` hash
+says which process that is, for every room ever placed, so any process can send a request
+for a closed room's log there.
+
 Keys (prefix ``fairwalk:``): ``node:<id>`` a JSON entry with a TTL; ``rooms`` a hash of
-room id -> node id; ``space:<id>`` a stored space as JSON (its table in base64).
+room id -> node id (rooms open now); ``logs`` a hash of room id -> node id (every room
+whose log a process keeps); ``space:<id>`` a stored space as JSON (its table in base64).
 """
 
 from __future__ import annotations
@@ -31,6 +36,7 @@ log = logging.getLogger("fairwalk.cluster")
 
 PREFIX = "fairwalk:"
 ROOMS = PREFIX + "rooms"
+LOGS = PREFIX + "logs"
 
 
 @dataclass(frozen=True)
@@ -66,6 +72,7 @@ class Cluster:
         local: Callable[[], tuple[list[str], int]],
         *,
         spaces: Callable[[], list[dict[str, Any]]] | None = None,
+        logs: Callable[[], list[str]] | None = None,
         heartbeat: float = 1.0,
         ttl: float = 3.0,
     ) -> None:
@@ -86,6 +93,7 @@ class Cluster:
         self.ws_url = ws_url
         self.local = local
         self.spaces = spaces
+        self.logs = logs
         self.heartbeat = heartbeat
         self.ttl = ttl
         self._stopping = threading.Event()
@@ -126,11 +134,15 @@ class Cluster:
         r = self._beat_redis
         value = json.dumps(asdict(self.entry()))
         before = r.set(self._key(self.node_id), value, px=int(self.ttl * 1000), get=True)
-        if before is None and self.spaces is not None:
+        if before is None:
             # No entry of ours: we just joined, or Redis lost its keys (a restart without
-            # persistence). Publish our spaces again so other processes can still seat.
-            for row in self.spaces():
+            # persistence). Publish our spaces again so other processes can still seat,
+            # and where our rooms' logs are, so they can still be exported.
+            for row in self.spaces() if self.spaces is not None else []:
                 self._share(r, row)
+            logged = self.logs() if self.logs is not None else []
+            if logged:
+                r.hset(LOGS, items=[x for k in logged for x in (k, self.node_id)])
         placed: dict[str, str] = r.hgetall(ROOMS)  # type: ignore[assignment]
         # This process's rooms read after the hash: a room made meanwhile is in neither
         # (or both), never taken for one that closed.
@@ -140,7 +152,9 @@ class Cluster:
         if gone:
             r.hdel(ROOMS, *gone)
         if missing:
-            r.hset(ROOMS, items=[x for k in missing for x in (k, self.node_id)])
+            items = [x for k in missing for x in (k, self.node_id)]
+            r.hset(ROOMS, items=items)
+            r.hset(LOGS, items=items)
 
     def _beat_loop(self) -> None:
         while not self._stopping.wait(self.heartbeat):
@@ -180,9 +194,12 @@ class Cluster:
         return min([me, *others], key=lambda n: n.load)
 
     async def place(self, room_id: str) -> None:
-        """Record a new room here at once (else the next heartbeat does)."""
+        """Record a new room (and its log) here at once (else the next heartbeat does)."""
         try:
-            await self.redis.hset(ROOMS, room_id, self.node_id)
+            async with self.redis.pipeline(transaction=False) as pipe:
+                pipe.hset(ROOMS, room_id, self.node_id)
+                pipe.hset(LOGS, room_id, self.node_id)
+                await pipe.execute()
         except Exception as exc:
             log.warning("cluster: room %s not placed yet: %s", room_id, exc)
 
@@ -193,9 +210,10 @@ class Cluster:
         except Exception as exc:
             log.warning("cluster: room %s not forgotten yet: %s", room_id, exc)
 
-    async def owner(self, room_id: str) -> tuple[str | None, Node | None]:
-        """The id of the process a room was placed on, and its entry if it is alive."""
-        node_id = await self.redis.hget(ROOMS, room_id)
+    async def owner(self, room_id: str, *, of_log: bool = False) -> tuple[str | None, Node | None]:
+        """The id of the process a room was placed on, and its entry if it is alive; with
+        ``of_log``, of the process that keeps its log (the room may be closed)."""
+        node_id = await self.redis.hget(LOGS if of_log else ROOMS, room_id)
         if node_id is None:
             return None, None
         value = await self.redis.get(self._key(str(node_id)))

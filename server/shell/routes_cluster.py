@@ -60,13 +60,16 @@ async def cluster_view(svc: ServiceDep, _: ReaderDep) -> ClusterView:
     )
 
 
-async def elsewhere(svc: Service, room_id: str, path: str) -> RedirectResponse | None:
-    """A 307 to the process that holds ``room_id``, or None if no other process has it;
-    a room whose process is gone is a 503 ``room_interrupted`` naming that process."""
+async def elsewhere(
+    svc: Service, room_id: str, path: str, *, of_log: bool = False
+) -> RedirectResponse | None:
+    """A 307 to the process that holds ``room_id`` (with ``of_log``, that keeps its log), or
+    None if no other process has it; a room whose process is gone is a 503
+    ``room_interrupted`` naming that process (``log_unavailable`` for a log)."""
     if svc.cluster is None:
         return None
     try:
-        node_id, node = await svc.cluster.owner(room_id)
+        node_id, node = await svc.cluster.owner(room_id, of_log=of_log)
     except Exception as exc:  # not here, and where else is unknown: not "no such room"
         log.warning("cluster: where room %s lives is unknown: %s", room_id, exc)
         raise ApiError(
@@ -76,6 +79,12 @@ async def elsewhere(svc: Service, room_id: str, path: str) -> RedirectResponse |
         ) from None
     if node_id is None or node_id == svc.cluster.node_id:
         return None
+    if node is None and of_log:
+        raise ApiError(
+            503,
+            f"the log of room {room_id} is kept by process {node_id}, which is down",
+            "log_unavailable",
+        )
     if node is None:
         raise ApiError(
             503, f"room {room_id} was on process {node_id}, which is gone", "room_interrupted"

@@ -314,7 +314,9 @@ async def room_events(
 ) -> Response:
     if room_id not in svc.rooms and await asyncio.to_thread(svc.store.room, room_id) is None:
         # Each process keeps its rooms' logs in its own SQLite: ask the one that has it.
-        moved = await elsewhere(svc, room_id, f"/v1/rooms/{room_id}/events?format={format}")
+        moved = await elsewhere(
+            svc, room_id, f"/v1/rooms/{room_id}/events?format={format}", of_log=True
+        )
         if moved is not None:
             return moved
         raise HTTPException(404, f"no room {room_id}")
