@@ -169,6 +169,7 @@ def test_a_room_on_one_process_is_found_through_the_other_and_reported_when_it_d
     # A player socket opened on A for B's room is told where the room is (4012).
     ws_a = a.url.replace("http://", "ws://")
     assert refused(f"{ws_a}/v1/rooms/{rid}/ws") == ("room_elsewhere", 4012)
+    assert refused(f"{ws_a}/v1/rooms/{rid}/spectate") == ("room_elsewhere", 4012)  # likewise
     killed: list[float] = []
 
     async def walk() -> Bot:
@@ -187,6 +188,7 @@ def test_a_room_on_one_process_is_found_through_the_other_and_reported_when_it_d
     bot = asyncio.run(asyncio.wait_for(walk(), 40))
     # A reconnect through A now gets a clear close code: the room's process is gone.
     assert refused(f"{ws_a}/v1/rooms/{rid}/ws") == ("room_interrupted", 4011)
+    assert refused(f"{ws_a}/v1/rooms/{rid}/spectate") == ("room_interrupted", 4011)
     # B's logs live in B's SQLite: with B gone, A says so rather than "no such room",
     # for the interrupted room and for the one closed before.
     for gone in (rid, on_b):

@@ -61,6 +61,12 @@ async def spectate(
 ) -> None:
     """A read-only stream of room snapshots, ten a second, until the client leaves."""
     live = service.rooms.get(room_id)
+    if live is None and service.cluster is not None:
+        code, message, close = await _not_here(service, room_id, "spectate")
+        if code is not ErrorCode.ROOM_CLOSED:  # held, or last held, by another process
+            await websocket.accept()
+            await _refuse(websocket, code, message, close)
+            return
     if live is not None and live.spectators >= service.settings.max_spectators:
         await websocket.accept()
         await _refuse(
@@ -234,10 +240,13 @@ async def _receive_frame(ws: WebSocket) -> str | bytes | None:
     return bytes(data) if data is not None else b""
 
 
-async def _not_here(service: Service, room_id: str) -> tuple[ErrorCode, str, int]:
-    """Why a socket for a room this process does not hold is refused: in a cluster, the
-    room's process is gone (4011), or another holds it (4012, its socket's URL in the
-    message); else the room is closed (4010)."""
+async def _not_here(
+    service: Service, room_id: str, socket: str = "ws"
+) -> tuple[ErrorCode, str, int]:
+    """Why a socket (``ws`` or ``spectate``) for a room this process does not hold is
+    refused: in a cluster, the room's process is gone (4011), or another holds it (4012,
+    that process's URL for the same socket in the message); else the room is closed
+    (4010)."""
     if service.cluster is not None:
         with contextlib.suppress(Exception):  # Redis away: say what this process knows
             node_id, node = await service.cluster.owner(room_id)
@@ -250,7 +259,8 @@ async def _not_here(service: Service, room_id: str) -> tuple[ErrorCode, str, int
                     )
                 return (
                     ErrorCode.ROOM_ELSEWHERE,
-                    f"room {room_id} is on process {node_id}: {node.ws_url}/v1/rooms/{room_id}/ws",
+                    f"room {room_id} is on process {node_id}: "
+                    f"{node.ws_url}/v1/rooms/{room_id}/{socket}",
                     CloseCode.ROOM_ELSEWHERE,
                 )
     return ErrorCode.ROOM_CLOSED, "no live room with that id", CloseCode.ROOM_CLOSED
