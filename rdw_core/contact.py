@@ -59,17 +59,16 @@ def contact_distance(
     if isinstance(clearance, ClearanceStack):
         if x.ndim == 0 or x.shape[0] != len(clearance.members):
             raise RdwError("poses for a stack need the space index on their first axis")
-        group = np.broadcast_to(
-            np.arange(x.shape[0]).reshape((-1,) + (1,) * (x.ndim - 1)), x.shape
-        ).ravel()
+        rooms = np.arange(x.shape[0]).reshape((-1,) + (1,) * (x.ndim - 1))
     else:
-        group = np.zeros(x.size, dtype=np.intp)
+        rooms = np.zeros((1,) * x.ndim, dtype=np.intp)
+    group = _flat(np.broadcast_to(rooms, x.shape), np.intp)
     # Imported here, not at the top: numba costs half a second to import, which processes
     # that never trace a path (bots, the command line) should not pay.
     from rdw_core.contact_kernel import contact_lengths
 
     out, due = contact_lengths(
-        x.ravel(), y.ravel(), heading.ravel(), k.ravel(), group,
+        _flat(x), _flat(y), _flat(heading), _flat(k), group,
         geo.edge_ax, geo.edge_ay, geo.edge_dx, geo.edge_dy, geo.edge_nx, geo.edge_ny,
         geo.edge_len2, geo.edge_count, geo.reflex_x, geo.reflex_y, geo.reflex_count,
         clearance.buffer,
@@ -106,6 +105,12 @@ def contact_distance_reference(
             due = due | corner_due
     inside = clearance.inside(x, y)
     return np.asarray(np.where(due | ~inside, 0.0, out))
+
+
+def _flat(a: Any, dtype: Any = np.float64) -> Any:
+    """A fresh, writable, one-dimensional C array: the one array type the kernel is
+    compiled for (a broadcast or read-only view would make numba compile another)."""
+    return np.array(a, dtype=dtype, order="C", copy=True).reshape(-1)
 
 
 class _Frame:

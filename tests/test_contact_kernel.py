@@ -89,3 +89,18 @@ def test_a_stack_needs_the_room_index_first() -> None:
     stack = stack_clearances((square().clearance(P.buffer), holed().clearance(P.buffer)))
     with pytest.raises(RdwError, match="space index on their first axis"):
         contact_distance(stack, np.ones(3), np.ones(3), np.zeros(3), 0.0)
+
+
+def test_every_call_uses_the_one_compiled_signature() -> None:
+    """Views, scalars, broadcasts and stacks are all passed as one array type, so no call
+    in a live service makes numba compile again (compile_now compiles that one)."""
+    from rdw_core.contact_kernel import compile_now, contact_lengths
+
+    compile_now()
+    cl = holed().clearance(P.buffer)
+    view = np.broadcast_to(np.linspace(1, 9, 5)[:, None], (5, 3))  # read-only
+    contact_distance(cl, view, view[::-1], view.T.T, P.curvatures[:3])
+    contact_distance(cl, 1.0, 2.0, 0.5, np.float32(0.1))
+    stack = stack_clearances((square().clearance(P.buffer), cl))
+    contact_distance(stack, np.ones((2, 1)), np.ones((2, 4)), 0.0, 0.0)
+    assert len(contact_lengths.signatures) == 1
