@@ -16,6 +16,9 @@ RUN pip install --no-cache-dir ".[cluster]" \
 USER fairwalk
 # 0.0.0.0 in a container: give FAIRWALK_API_KEYS, or FAIRWALK_INSECURE=1 for a local try.
 ENV FAIRWALK_HOST=0.0.0.0 FAIRWALK_PORT=8000 FAIRWALK_DATA_DIR=/data
+# numba caches the compiled contact kernel beside its source, which this user cannot write
+# in site-packages: a writable place, so a restart loads it instead of compiling again.
+ENV NUMBA_CACHE_DIR=/tmp/fairwalk-numba
 VOLUME ["/data"]
 EXPOSE 8000
 HEALTHCHECK --interval=10s --timeout=3s --start-period=10s --retries=3 \
