@@ -5,9 +5,10 @@ RandomTurn path: turn in place toward the waypoint at ``turn_rate`` until facing
 one is drawn 2..8 m away, -180..180 degrees off the heading. Redirection maps the virtual
 step onto a physical arc of constant curvature, shortened by the translation gain.
 
-The simulator steps ``(trials, users)`` arrays with these functions and the bot headsets
-step their one user with the same ones, so both walk the same model. Pure and seeded: the
-caller owns the :class:`numpy.random.Generator` and the clock.
+The simulator steps ``(trials, users)`` arrays with these functions; the bot headsets step
+their one user with :class:`Walker`, the same model on floats (a test holds the two to
+each other step by step). Pure and seeded: the caller owns the
+:class:`numpy.random.Generator` and the clock.
 """
 
 from __future__ import annotations
@@ -141,8 +142,11 @@ def turn_toward(
 class Walker:
     """One user on the same model, stepped in real time (the bot headsets use it).
 
-    Holds a physical pose ``(px, py, ph)`` and a virtual one ``(vx, vy, vh)``; each
-    :meth:`step` is one step of :func:`plan_step` and the moves, on arrays of one user.
+    Holds a physical pose ``(px, py, ph)`` and a virtual one ``(vx, vy, vh)``. Each
+    :meth:`step` is :func:`plan_step`, the moves and :func:`finish_step` for one user,
+    written with ``math`` on floats: a load test runs hundreds of these at 90 Hz, and on
+    arrays of one element numpy's cost per call was a quarter of a bot's CPU. A test holds
+    it to the array functions step by step.
     """
 
     def __init__(
@@ -152,21 +156,19 @@ class Walker:
         speed: float = 1.0,
         turn_rate: float = math.pi / 2,
     ) -> None:
-        px, py, ph = physical
-        self._p = np.array([[px], [py], [ph]], dtype=np.float64)
-        self._v = np.array([[0.0], [0.0], [ph]], dtype=np.float64)
-        self._phase = np.full(1, TURN, dtype=np.int8)
-        self._moving = np.ones(1, dtype=bool)
+        self.px, self.py, self.ph = (float(v) for v in physical)
+        self.vx, self.vy, self.vh = 0.0, 0.0, self.ph
+        self.phase = TURN
         self.speed = speed
         self.turn_rate = turn_rate
 
     @property
     def physical(self) -> tuple[float, float, float]:
-        return float(self._p[0, 0]), float(self._p[1, 0]), float(self._p[2, 0])
+        return self.px, self.py, self.ph
 
     @property
     def virtual(self) -> tuple[float, float, float]:
-        return float(self._v[0, 0]), float(self._v[1, 0]), float(self._v[2, 0])
+        return self.vx, self.vy, self.vh
 
     def step(
         self,
@@ -178,25 +180,52 @@ class Walker:
     ) -> bool:
         """Turn toward ``target`` or walk to it with the given gains (a turn of ``r``
         virtually is one of ``r / rotation_gain`` physically); True once reached."""
-        vx, vy, vh = self._v
-        w = plan_step(
-            self._phase, vx, vy, vh, np.array([target[0]]), np.array([target[1]]),
-            self._moving, self.speed, self.turn_rate, dt,
-        )  # fmt: skip
-        px, py, h2 = move_on_arc(
-            self._p[0], self._p[1], self._p[2], w.adv / translation_gain, np.array([curvature])
-        )
-        self._p = np.stack([px, py, h2 + w.rot / rotation_gain])
-        self._v = np.stack(move_virtual(vx, vy, vh, w))
-        finish_step(self._phase, w)
-        return bool(w.reached[0])
+        tx, ty = target
+        vx, vy, vh = self.vx, self.vy, self.vh
+        bearing = _wrap(math.atan2(ty - vy, tx - vx) - vh)
+        if self.phase == WALK and abs(bearing) > FACING_TOLERANCE:
+            self.phase = TURN  # drifted off the waypoint: stop and turn again
+        rot = adv = 0.0
+        started = reached = False
+        if self.phase == TURN:
+            limit = self.turn_rate * dt
+            rot = min(max(bearing, -limit), limit)
+            started = abs(bearing - rot) <= FACING_TOLERANCE
+        else:
+            to_go = math.hypot(tx - vx, ty - vy)
+            adv = min(self.speed * dt, to_go)
+            reached = to_go - adv <= WAYPOINT_REACHED
+        s = adv / translation_gain
+        ph = self.ph
+        h2 = ph + curvature * s
+        if abs(curvature) > 1e-12:
+            self.px += (math.sin(h2) - math.sin(ph)) / curvature
+            self.py += -(math.cos(h2) - math.cos(ph)) / curvature
+        else:
+            self.px += s * math.cos(ph)
+            self.py += s * math.sin(ph)
+        self.ph = h2 + rot / rotation_gain
+        self.vh = vh + rot
+        self.vx = vx + adv * math.cos(self.vh)
+        self.vy = vy + adv * math.sin(self.vh)
+        if started:
+            self.phase = WALK
+        if reached:
+            self.phase = TURN
+        return reached
 
     def face_virtually(self, heading: float) -> None:
         """Set the virtual heading (a reset that folds in the turn to the waypoint)."""
-        self._v[2] = heading
+        self.vh = float(heading)
 
     def turn_physically(self, goal: float, max_turn: float) -> float:
         """Turn in place toward ``goal`` (the virtual pose stays); the angle left."""
-        heading, left = turn_toward(self._p[2], np.array([goal]), max_turn)
-        self._p[2] = heading
-        return float(left[0])
+        diff = _wrap(goal - self.ph)
+        turn = min(max(diff, -max_turn), max_turn)
+        self.ph += turn
+        return diff - turn
+
+
+def _wrap(angle: float) -> float:
+    """:func:`wrap` for one angle."""
+    return (angle + math.pi) % (2 * math.pi) - math.pi

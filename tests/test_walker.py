@@ -59,3 +59,41 @@ def test_starts_keep_their_margin_and_seeds_are_not_used_up() -> None:
     first = [c.generate_state(1)[0] for c in children(seq, 3)]
     assert first == [c.generate_state(1)[0] for c in children(seq, 3)]
     assert first == [c.generate_state(1)[0] for c in np.random.SeedSequence(7).spawn(3)]
+
+
+def test_the_walker_steps_as_the_array_model_does() -> None:
+    """The bots' float Walker against plan_step / move_on_arc / move_virtual / finish_step
+    on arrays of one user, over turns, walks, drifts and arrivals with changing gains."""
+    from rdw_sim.walker import TURN, finish_step, move_virtual, plan_step
+
+    rng = np.random.default_rng(4)
+    walker = Walker((1.0, 2.0, 0.3), speed=1.1, turn_rate=2.0)
+    p = np.array([[1.0], [2.0], [0.3]])
+    v = np.array([[0.0], [0.0], [0.3]])
+    phase = np.full(1, TURN, dtype=np.int8)
+    target = (3.0, 4.0)
+    reached_count = 0
+    for i in range(3000):
+        dt = float(rng.uniform(0.005, 0.06))
+        k, g_t, g_r = float(rng.choice([0.0, 0.13, -0.1])), float(rng.uniform(0.86, 1.26)), 1.2
+        if i % 400 == 399:
+            walker.face_virtually(float(v[2, 0]) + 0.5)  # a folded reset turns it virtually
+            v[2] += 0.5
+        w = plan_step(
+            phase, v[0], v[1], v[2], np.array([target[0]]), np.array([target[1]]),
+            np.ones(1, dtype=bool), 1.1, 2.0, dt,
+        )  # fmt: skip
+        px, py, h2 = move_on_arc(p[0], p[1], p[2], w.adv / g_t, np.array([k]))
+        p = np.stack([px, py, h2 + w.rot / g_r])
+        v = np.stack(move_virtual(v[0], v[1], v[2], w))
+        finish_step(phase, w)
+        reached = walker.step(target, dt, k, g_t, g_r)
+        assert reached == bool(w.reached[0]) and walker.phase == phase[0]
+        np.testing.assert_allclose(walker.physical, p[:, 0], rtol=0, atol=1e-9)
+        np.testing.assert_allclose(walker.virtual, v[:, 0], rtol=0, atol=1e-9)
+        if reached:
+            reached_count += 1
+            target = random_turn_target(rng, *walker.virtual)
+    assert reached_count >= 10  # walked, arrived and turned again many times
+    left = walker.turn_physically(walker.ph + 1.0, 0.25)
+    assert left == pytest.approx(0.75)

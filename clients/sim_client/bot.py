@@ -11,13 +11,13 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
-import json
 import math
 import time
 from collections import Counter
 from dataclasses import dataclass, field
 from typing import Any
 
+import orjson
 import websockets
 from websockets.asyncio.client import ClientConnection
 
@@ -129,12 +129,12 @@ class Bot:
         ws = await websockets.connect(
             self._ws_url, open_timeout=5, close_timeout=2, compression=None, max_queue=None
         )
-        await ws.send(json.dumps({"type": "hello", "protocol": 1, **credentials}))
+        await _send(ws, {"type": "hello", "protocol": 1, **credentials})
         while True:
             raw = await asyncio.wait_for(ws.recv(), 5)
             if self.record:
                 self.frames.append(str(raw))
-            msg = json.loads(raw)
+            msg = orjson.loads(raw)
             if msg["type"] == "welcome":
                 break
             if msg["type"] == "error":
@@ -191,7 +191,7 @@ class Bot:
                 return self.stats
         with contextlib.suppress(Exception):
             if self.ws is not None:
-                await self.ws.send(json.dumps({"type": "bye"}))
+                await _send(self.ws, {"type": "bye"})
                 await self.ws.close()
         return self.stats
 
@@ -247,7 +247,7 @@ class Bot:
                 self._worlds_skipped = (self._worlds_skipped + 1) % WORLDS_READ_EVERY
                 if self._worlds_skipped:
                     continue
-            self.handle(json.loads(raw))
+            self.handle(orjson.loads(raw))
 
     def handle(self, msg: dict[str, Any]) -> None:
         kind = msg["type"]
@@ -289,7 +289,7 @@ class Bot:
 
     async def _ping(self, ws: ClientConnection) -> None:
         while True:
-            await ws.send(json.dumps({"type": "ping", "t": time.monotonic(), "rtt": self.rtt}))
+            await _send(ws, {"type": "ping", "t": time.monotonic(), "rtt": self.rtt})
             await asyncio.sleep(1.0)
 
     async def _play(self, ws: ClientConnection, deadline: float) -> None:
@@ -313,9 +313,7 @@ class Bot:
         else:
             if self.target is None and self.target_mode == "client":
                 self.target = random_turn_target(self.rng, *w.virtual)
-                await ws.send(
-                    json.dumps({"type": "target", "x": self.target[0], "y": self.target[1]})
-                )
+                await _send(ws, {"type": "target", "x": self.target[0], "y": self.target[1]})
             if self.target is not None and w.step(
                 self.target, dt, self.curvature, self.translation, self.rotation
             ):
@@ -323,22 +321,27 @@ class Bot:
         (px, py, ph), (vx, vy, vh) = w.physical, w.virtual
         ph, vh = math.remainder(ph, 2 * math.pi), math.remainder(vh, 2 * math.pi)
         self._seq += 1
-        await ws.send(
-            json.dumps(
-                {
-                    "type": "pose",
-                    "seq": self._seq,
-                    "t": now,
-                    "physical": {"x": px, "y": py, "heading": ph},
-                    "virtual": {"x": vx, "y": vy, "heading": vh},
-                }
-            )
+        await _send(
+            ws,
+            {
+                "type": "pose",
+                "seq": self._seq,
+                "t": now,
+                "physical": {"x": px, "y": py, "heading": ph},
+                "virtual": {"x": vx, "y": vy, "heading": vh},
+            },
         )
         self.stats.poses_sent += 1
         if done and self.reset is not None:
             # After the pose that faces the reset heading: the server checks that pose.
             self.reset_reported = True
-            await ws.send(json.dumps({"type": "reset_done", "reset_id": self.reset["reset_id"]}))
+            await _send(ws, {"type": "reset_done", "reset_id": self.reset["reset_id"]})
         if self.record:
             rid = int(self.reset["reset_id"]) if self.reset is not None else None
             self.samples.append(Sample(now, px, py, vx, vy, rid))
+
+
+async def _send(ws: ClientConnection, message: dict[str, Any]) -> None:
+    """One message as a text frame; orjson writes it several times faster than json, which
+    matters at 90 poses a second for every bot of a load test."""
+    await ws.send(orjson.dumps(message), text=True)
