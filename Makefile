@@ -15,6 +15,10 @@ UV := $(BIN)/uv --quiet
 # compile the project's sources again; the suite starts dozens of them.
 unexport PYTHONDONTWRITEBYTECODE
 
+# numba compiles the contact kernel into its cache once, here, rather than in every process
+# that first needs it at the same time (the suite starts dozens).
+COMPILE_KERNEL := $(BIN)/python -c "from rdw_core.contact_kernel import compile_now; compile_now()"
+
 $(VENV)/bin/python:
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet uv==0.13.14
@@ -23,10 +27,12 @@ $(VENV)/bin/python:
 # extras.
 $(RUN_STAMP): pyproject.toml $(VENV)/bin/python
 	$(UV) pip install --compile-bytecode --python $(BIN)/python -e .
+	$(COMPILE_KERNEL)
 	touch $(RUN_STAMP)
 
 $(TEST_STAMP): pyproject.toml $(VENV)/bin/python
 	$(UV) pip install --compile-bytecode --python $(BIN)/python -e '.[dev,experiments,cluster]'
+	$(COMPILE_KERNEL)
 	touch $(TEST_STAMP) $(RUN_STAMP)
 
 run: $(RUN_STAMP)

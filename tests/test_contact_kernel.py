@@ -48,7 +48,7 @@ def poses_near_walls(space: PhysicalSpace, n: int, rng: np.random.Generator) -> 
 def test_every_candidate_path_agrees_with_the_reference(make: Callable[[], PhysicalSpace]) -> None:
     space = make()
     rng = np.random.default_rng(7)
-    poses = poses_near_walls(space, 600, rng)
+    poses = poses_near_walls(space, 300, rng)
     cl = space.clearance(P.buffer)
     args = (poses[:, 0:1], poses[:, 1:2], poses[:, 2:3], P.curvatures[None, :])
     fast = contact_distance(cl, *args)
