@@ -55,8 +55,13 @@ def test_players_see_each_others_virtual_pose_within_a_tick_and_never_the_physic
                 assert entry["virtual"] == {"x": 42.0, "y": -7.0, "heading": 0.7}
                 assert entry["head"] == HEAD and entry["hands"] == HANDS
                 assert entry["name"] == "p0" and entry["phase"] == "idle"
-            shown = {o["player_id"] for o in a.world["players"]} if a.world else set()
-            assert aid not in shown and len(shown) == 2
+            # a's own frames show the other two (once they reach a: its reader may lag b's
+            # and c's on a loaded machine), never a itself.
+            others = (b.welcome["player_id"], c.welcome["player_id"])
+            await asyncio.gather(*(world_with(a, o, 1) for o in others))
+            assert a.world is not None
+            shown = {o["player_id"] for o in a.world["players"]}
+            assert shown == set(others)
             # Nothing physical, ever: no physical pose and no room in any world frame.
             frames = [m for p in (a, b, c) for m in p.received if m["type"] == "world"]
             assert frames
