@@ -19,18 +19,23 @@ unexport PYTHONDONTWRITEBYTECODE
 # that first needs it at the same time (the suite starts dozens).
 COMPILE_KERNEL := $(BIN)/python -c "from rdw_core.contact_kernel import compile_now; compile_now()"
 
+UV_VERSION := 0.13.14
+
 $(VENV)/bin/python:
 	$(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install --quiet uv==0.13.14
+
+# Its own target, so a venv made before (or left half-made) still gets uv.
+$(BIN)/uv: $(VENV)/bin/python
+	$(BIN)/python -m pip install --quiet uv==$(UV_VERSION)
 
 # The service alone needs only the package; the checks add the dev, experiment and cluster
 # extras.
-$(RUN_STAMP): pyproject.toml $(VENV)/bin/python
+$(RUN_STAMP): pyproject.toml $(BIN)/uv
 	$(UV) pip install --compile-bytecode --python $(BIN)/python -e .
 	$(COMPILE_KERNEL)
 	touch $(RUN_STAMP)
 
-$(TEST_STAMP): pyproject.toml $(VENV)/bin/python
+$(TEST_STAMP): pyproject.toml $(BIN)/uv
 	$(UV) pip install --compile-bytecode --python $(BIN)/python -e '.[dev,experiments,cluster]'
 	$(COMPILE_KERNEL)
 	touch $(TEST_STAMP) $(RUN_STAMP)

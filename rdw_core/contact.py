@@ -52,8 +52,9 @@ def contact_distance(
     never triggers (a full circle that stays clear) gives ``inf``. A pose outside the
     walkable region, or already due, gives ``0``.
     """
+    x0, y0 = np.broadcast_arrays(np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64))
     x, y, heading, k = np.broadcast_arrays(
-        *(np.asarray(a, dtype=np.float64) for a in (x, y, heading, curvature))
+        x0, y0, np.asarray(heading, dtype=np.float64), np.asarray(curvature, dtype=np.float64)
     )
     geo = clearance.packed
     if isinstance(clearance, ClearanceStack):
@@ -73,7 +74,8 @@ def contact_distance(
         geo.edge_len2, geo.edge_count, geo.reflex_x, geo.reflex_y, geo.reflex_count,
         clearance.buffer,
     )  # fmt: skip
-    inside = clearance.inside(x, y)
+    # One inside test per position, not per (position, heading, curvature).
+    inside = np.broadcast_to(clearance.inside(x0, y0), x.shape)
     return np.asarray(np.where(due.reshape(x.shape) | ~inside, 0.0, out.reshape(x.shape)))
 
 

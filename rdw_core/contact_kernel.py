@@ -7,13 +7,15 @@ controller's time at a common reset; here each pose's edges are visited once, in
 The formulas and their order of operations are the reference's, so the two agree to the
 last bit on the paths tested (tests/test_contact_kernel.py).
 
-Compiled by numba on first use and cached beside this file (``cache=True``), so a process
-pays the compile (about a second) only when no cache is there yet.
+Compiled by numba on first use and cached beside this file (or in ``NUMBA_CACHE_DIR``), so
+a process pays the compile (about a second) only when no cache is there yet; where no
+cache folder is writable at all, each process compiles in memory instead.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import Any
 
 import numba
@@ -25,7 +27,20 @@ _TINY_CURVATURE = 1e-12
 _TWO_PI = 2.0 * math.pi
 
 
-@numba.njit(cache=True, error_model="numpy", inline="always")
+def _jit(**options: Any) -> Callable[[Any], Any]:
+    """numba's njit with its disk cache, or without it where no cache folder is writable
+    (numba refuses ``cache=True`` then, at decoration: a read-only install, no home)."""
+
+    def compile_(fn: Any) -> Any:
+        try:
+            return numba.njit(cache=True, error_model="numpy", **options)(fn)
+        except RuntimeError:
+            return numba.njit(cache=False, error_model="numpy", **options)(fn)
+
+    return compile_
+
+
+@_jit(inline="always")
 def _arc_length(k: float, qx: float, qy: float) -> float:
     ak = abs(k)
     if ak > _TINY_CURVATURE:
@@ -34,7 +49,7 @@ def _arc_length(k: float, qx: float, qy: float) -> float:
     return qx if qx >= 0.0 else math.inf
 
 
-@numba.njit(cache=True, error_model="numpy", nogil=True)
+@_jit(nogil=True)
 def contact_lengths(
     x: FloatArray,
     y: FloatArray,

@@ -104,3 +104,25 @@ def test_every_call_uses_the_one_compiled_signature() -> None:
     stack = stack_clearances((square().clearance(P.buffer), cl))
     contact_distance(stack, np.ones((2, 1)), np.ones((2, 4)), 0.0, 0.0)
     assert len(contact_lengths.signatures) == 1
+
+
+def test_without_a_writable_cache_folder_the_kernel_compiles_in_memory() -> None:
+    """numba refuses cache=True when no folder is writable (a read-only install with no
+    home); the kernel module still imports and computes, uncached."""
+    import subprocess
+    import sys
+
+    code = (
+        "import numba.core.caching as caching\n"
+        "caching.CacheImpl._locator_classes = []  # as if none were writable\n"
+        "from rdw_core.contact_kernel import contact_lengths\n"
+        "from rdw_core.contact import contact_distance\n"
+        "from rdw_core.space import PhysicalSpace\n"
+        "assert type(contact_lengths._cache).__name__ == 'NullCache'\n"
+        "cl = PhysicalSpace.rectangle(5, 5).clearance(0.2)\n"
+        "print(float(contact_distance(cl, 1.0, 2.5, 0.0, 0.0)))\n"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True
+    ).stdout
+    assert float(out) == pytest.approx(3.8)  # to the wall at x = 5, less the 0.2 m buffer

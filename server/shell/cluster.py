@@ -98,6 +98,7 @@ class Cluster:
         self.ttl = ttl
         self._stopping = threading.Event()
         self._beating: threading.Thread | None = None
+        self._republish = False
 
     async def start(self) -> None:
         """Join: the first entry is written before the service takes requests."""
@@ -137,12 +138,16 @@ class Cluster:
         if before is None:
             # No entry of ours: we just joined, or Redis lost its keys (a restart without
             # persistence). Publish our spaces again so other processes can still seat,
-            # and where our rooms' logs are, so they can still be exported.
+            # and where our rooms' logs are, so they can still be exported; until that has
+            # gone through, every beat tries again.
+            self._republish = True
+        if self._republish:
             for row in self.spaces() if self.spaces is not None else []:
                 self._share(r, row)
             logged = self.logs() if self.logs is not None else []
-            if logged:
-                r.hset(LOGS, items=[x for k in logged for x in (k, self.node_id)])
+            for i in range(0, len(logged), 1000):  # a long history in bounded commands
+                r.hset(LOGS, items=[x for k in logged[i : i + 1000] for x in (k, self.node_id)])
+            self._republish = False
         placed: dict[str, str] = r.hgetall(ROOMS)  # type: ignore[assignment]
         # This process's rooms read after the hash: a room made meanwhile is in neither
         # (or both), never taken for one that closed.
@@ -204,16 +209,22 @@ class Cluster:
             log.warning("cluster: room %s not placed yet: %s", room_id, exc)
 
     async def forget(self, room_id: str) -> None:
-        """Drop a closed room at once (else the next heartbeat does)."""
+        """Drop a closed room at once (else the next heartbeat does); where its log is
+        stays recorded (written again here, in case its placement never was)."""
         try:
-            await self.redis.hdel(ROOMS, room_id)
+            async with self.redis.pipeline(transaction=False) as pipe:
+                pipe.hdel(ROOMS, room_id)
+                pipe.hset(LOGS, room_id, self.node_id)
+                await pipe.execute()
         except Exception as exc:
             log.warning("cluster: room %s not forgotten yet: %s", room_id, exc)
 
     async def owner(self, room_id: str, *, of_log: bool = False) -> tuple[str | None, Node | None]:
         """The id of the process a room was placed on, and its entry if it is alive; with
         ``of_log``, of the process that keeps its log (the room may be closed)."""
-        node_id = await self.redis.hget(LOGS if of_log else ROOMS, room_id)
+        node_id = await self.redis.hget(ROOMS, room_id)
+        if of_log:  # the log's record, else (placed before logs were recorded) the room's
+            node_id = await self.redis.hget(LOGS, room_id) or node_id
         if node_id is None:
             return None, None
         value = await self.redis.get(self._key(str(node_id)))

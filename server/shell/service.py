@@ -146,7 +146,7 @@ class Service:
                 "ws" + http_url.removeprefix("http"),
                 lambda: (list(self.rooms), sum(len(r.room.players) for r in self.rooms.values())),
                 spaces=self._stored_spaces,
-                logs=lambda: [r["id"] for r in self.store.rooms()],
+                logs=self.store.room_ids,
             )
             await self.cluster.start()
         self._ticker = asyncio.create_task(self._tick_loop(), name="fairwalk-tick")

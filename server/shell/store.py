@@ -257,6 +257,11 @@ class Store:
             ).fetchall()
         return [_room_row(r) for r in rows]
 
+    def room_ids(self) -> list[str]:
+        """Every room this store has a record (and a log) of."""
+        with self._read() as conn:
+            return [r["id"] for r in conn.execute("SELECT id FROM rooms ORDER BY created, id")]
+
     def room(self, room_id: str) -> dict[str, Any] | None:
         with self._read() as conn:
             r = conn.execute("SELECT * FROM rooms WHERE id = ?", (room_id,)).fetchone()

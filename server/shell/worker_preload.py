@@ -5,7 +5,12 @@ here: every worker inherits both, so none pays for them again and no first decis
 for the compiler. The service's own process never loads numba.
 """
 
+import logging
+
 from rdw_core import contact_kernel
 from server.shell import workers  # noqa: F401  (imported for the workers to inherit)
 
-contact_kernel.compile_now()
+try:
+    contact_kernel.compile_now()
+except Exception:  # the workers then compile it themselves, on first use
+    logging.getLogger("fairwalk").exception("the contact kernel did not compile in advance")

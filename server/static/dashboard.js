@@ -95,19 +95,31 @@ function drawTimeline(snap) {
   }));
 }
 
+function spectate(url) {
+  const ws = new WebSocket(url);
+  ws.onmessage = (ev) => {
+    const msg = JSON.parse(ev.data);
+    if (msg.type === "closed") { document.getElementById("reset-open").textContent = "(room closed)"; return; }
+    if (msg.type === "error") {
+      // In a cluster another process may hold the room: its message ends with the URL of
+      // that process's spectator socket, which is where to watch from.
+      const elsewhere = msg.code === "room_elsewhere" && msg.message.match(/(wss?:\/\/\S+)$/);
+      if (elsewhere) { spectate(new URL(elsewhere[1])); return; }
+      document.getElementById("reset-open").textContent = `(${msg.message})`;
+      return;
+    }
+    latest = msg;
+    document.getElementById("reset-count").textContent = msg.common_resets;
+    document.getElementById("reset-open").textContent = msg.reset_open ? `(reset ${msg.reset_open} open)` : "";
+  };
+}
+
 function watch(roomId) {
   document.getElementById("room-view").hidden = false;
   document.getElementById("room-id").textContent = roomId;
   const url = new URL(`/v1/rooms/${roomId}/spectate`, location.href);
   url.protocol = location.protocol === "https:" ? "wss:" : "ws:";
-  const ws = new WebSocket(url);
-  ws.onmessage = (ev) => {
-    const msg = JSON.parse(ev.data);
-    if (msg.type === "closed") { document.getElementById("reset-open").textContent = "(room closed)"; return; }
-    latest = msg;
-    document.getElementById("reset-count").textContent = msg.common_resets;
-    document.getElementById("reset-open").textContent = msg.reset_open ? `(reset ${msg.reset_open} open)` : "";
-  };
+  spectate(url);
   const frame = async () => {
     if (latest) {
       const snap = latest; latest = null;
