@@ -11,8 +11,9 @@ SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 
 # uv installs in seconds what pip takes half a minute for; it is pinned like any dependency.
 UV := $(BIN)/uv --quiet
-# Where the environment asks Python not to write bytecode, every test's server process would
-# compile the project's sources again; the suite starts dozens of them.
+# Python writes each module's bytecode on its first import (uv does not compile the whole
+# venv at install, which took 8 s), so it must be allowed to: where the environment says
+# not to, every process the suite starts would compile the same sources again.
 unexport PYTHONDONTWRITEBYTECODE
 
 # numba compiles the contact kernel into its cache once, here, rather than in every process
@@ -31,12 +32,12 @@ $(BIN)/uv: $(VENV)/bin/python
 # The service alone needs only the package; the checks add the dev, experiment and cluster
 # extras.
 $(RUN_STAMP): pyproject.toml $(BIN)/uv
-	$(UV) pip install --compile-bytecode --python $(BIN)/python -e .
+	$(UV) pip install --python $(BIN)/python -e .
 	$(COMPILE_KERNEL)
 	touch $(RUN_STAMP)
 
 $(TEST_STAMP): pyproject.toml $(BIN)/uv
-	$(UV) pip install --compile-bytecode --python $(BIN)/python -e '.[dev,experiments,cluster]'
+	$(UV) pip install --python $(BIN)/python -e '.[dev,experiments,cluster]'
 	$(COMPILE_KERNEL)
 	touch $(TEST_STAMP) $(RUN_STAMP)
 
