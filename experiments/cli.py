@@ -67,6 +67,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="run the jobs on this Dask distributed cluster (its workers need FairWalk "
         "installed) instead of --workers local processes",
     )
+    p.add_argument(
+        "--scheduler-timeout",
+        type=float,
+        default=5.0,
+        metavar="SECONDS",
+        help="how long to wait for the Dask scheduler to answer before giving up",
+    )
     p.add_argument("--out", type=Path, default=Path("out/sim"))
     p.add_argument("--no-sanity", action="store_true", help="skip the single-user sanity table")
 
@@ -131,6 +138,7 @@ def run(args: argparse.Namespace) -> int:
         sim=sim,
         params=params,
         scheduler=args.scheduler,
+        scheduler_timeout=args.scheduler_timeout,
     )
     sanity = None
     if not args.spaces and not args.no_sanity:

@@ -62,11 +62,13 @@ def run_sweep(
     progress: bool = True,
     indexes: Sequence[int] | None = None,
     scheduler: str | None = None,
+    scheduler_timeout: float = 5.0,
 ) -> list[JobResult]:
     """Every (configuration, method) job. Trial seeds depend on a configuration's index;
     ``indexes`` gives each configuration's index in the sweep whose seeds are wanted
     (default: its position in ``configs``). With ``scheduler`` (``tcp://HOST:PORT``) the
-    jobs run on that Dask cluster's workers instead of ``workers`` local processes."""
+    jobs run on that Dask cluster's workers instead of ``workers`` local processes, after
+    waiting at most ``scheduler_timeout`` seconds for it to answer."""
     sim = sim or SimConfig()
     params = params or ControllerParams()
     where = list(indexes) if indexes is not None else list(range(len(configs)))
@@ -84,7 +86,7 @@ def run_sweep(
     results: dict[int, JobResult] = {}
     t0 = time.perf_counter()
     if scheduler is not None:
-        for done, (k, res) in enumerate(_on_dask(scheduler, jobs, order), 1):
+        for done, (k, res) in enumerate(_on_dask(scheduler, jobs, order, scheduler_timeout), 1):
             results[k] = res
             _progress(progress, done, len(jobs), t0)
     elif workers <= 1:
@@ -102,13 +104,15 @@ def run_sweep(
     return [results[k] for k in range(len(jobs))]
 
 
-def _on_dask(address: str, jobs: list[Any], order: list[int]) -> Iterator[tuple[int, JobResult]]:
+def _on_dask(
+    address: str, jobs: list[Any], order: list[int], timeout: float
+) -> Iterator[tuple[int, JobResult]]:
     """Run ``jobs`` on the Dask cluster at ``address``, longest first (by priority); yield
     (index, result) as each finishes. Workers need this project installed."""
     from distributed import Client, as_completed
 
     try:
-        client = Client(address, timeout="5s")  # type: ignore[no-untyped-call]
+        client = Client(address, timeout=f"{timeout}s")  # type: ignore[no-untyped-call]
     except (OSError, TimeoutError) as exc:
         raise SchedulerError(f"cannot reach the Dask scheduler at {address}: {exc}") from None
     with client:

@@ -73,7 +73,8 @@ def test_an_unreachable_scheduler_is_named(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     argv = ["sim", "--spaces", str(LAYOUTS / "c1_1.json"), "--method", "none", "--trials", "1",
-            "--scheduler", "tcp://127.0.0.1:9", "--out", str(tmp_path)]  # fmt: skip
+            "--scheduler", "tcp://127.0.0.1:9", "--scheduler-timeout", "1",
+            "--out", str(tmp_path)]  # fmt: skip
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert "cannot reach the Dask scheduler at tcp://127.0.0.1:9" in err
