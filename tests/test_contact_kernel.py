@@ -126,3 +126,26 @@ def test_without_a_writable_cache_folder_the_kernel_compiles_in_memory() -> None
         [sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True
     ).stdout
     assert float(out) == pytest.approx(3.8)  # to the wall at x = 5, less the 0.2 m buffer
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_rooms_never_seen_agree_with_the_reference(seed: int) -> None:
+    """Random star-shaped rooms (non-convex, reflex corners, short and long edges), some
+    with a hole: the kernel has no case the hand-made rooms happened to miss."""
+    rng = np.random.default_rng(100 + seed)
+    n = int(rng.integers(5, 40))
+    angles = np.sort(rng.uniform(0, 2 * np.pi, n))
+    radii = rng.uniform(1.5, 6.0, n)
+    outline = np.c_[radii * np.cos(angles), radii * np.sin(angles)]
+    holes = []
+    if seed % 2:
+        c = rng.uniform(-0.3, 0.3, 2)
+        holes.append([tuple(c + d) for d in ((0, 0), (0.6, 0), (0.6, 0.5), (0, 0.5))])
+    try:
+        space = PhysicalSpace(outline, holes)
+    except RdwError:  # a hole that does not fit this outline: the outline alone
+        space = PhysicalSpace(outline)
+    poses = poses_near_walls(space, 200, rng)
+    cl = space.clearance(P.buffer)
+    args = (poses[:, 0:1], poses[:, 1:2], poses[:, 2:3], P.curvatures[None, :])
+    agree(contact_distance(cl, *args), contact_distance_reference(cl, *args))
