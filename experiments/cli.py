@@ -152,6 +152,7 @@ def run(args: argparse.Namespace) -> int:
             sim=replace(sim, speeds=None),
             params=params,
             scheduler=args.scheduler,
+            scheduler_timeout=args.scheduler_timeout,
         )
         sanity = summarise(sanity_configs, methods, sanity_results)
         write_json(args.out / "sanity.json", sanity)

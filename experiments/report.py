@@ -15,10 +15,22 @@ from experiments.sweep import JobResult
 
 # The methods every other is tested against, and the summary key of each test's p-values.
 REFERENCES = {"bottleneck": "mannwhitney_p", "fairwalk": "mannwhitney_p_fairwalk"}
-# Which methods are whose: the paper's own comparison, the APFs this project added, the
-# reference without redirection, and FairWalk's own method beyond the paper.
-PAPER_BASELINES = ("s2c", "s2o", "zigzag", "dapf", "srl")
-ADDED_APFS = ("thomas-apf", "messinger-apf")
+# Whose each method is: the paper's own comparison (its baselines and its method), or
+# added by this project (the APFs, and the no-redirection reference).
+ORIGIN = {
+    "bottleneck": "the paper's method",
+    "fairwalk": "FairWalk (beyond the paper)",
+    "s2c": "paper baseline",
+    "s2o": "paper baseline",
+    "zigzag": "paper baseline",
+    "dapf": "paper baseline",
+    "srl": "paper baseline",
+    "thomas-apf": "added (APF)",
+    "messinger-apf": "added (APF)",
+    "none": "reference (R2G)",
+}
+PAPER_BASELINES = tuple(m for m, o in ORIGIN.items() if o == "paper baseline")
+ADDED_APFS = tuple(m for m, o in ORIGIN.items() if o == "added (APF)")
 SIGNIFICANT = 0.01
 
 
@@ -162,22 +174,6 @@ def write_csv(path: Path, results: Sequence[JobResult], configs: Sequence[Config
         w = csv.writer(fh)
         w.writerow(CSV_HEADER)
         w.writerows(trial_rows(results, configs))
-
-
-# Whose each method is: the paper's own comparison (its baselines and its method), or
-# added by this project (the APFs, and the no-redirection reference).
-ORIGIN = {
-    "bottleneck": "the paper's method",
-    "fairwalk": "FairWalk (beyond the paper)",
-    "s2c": "paper baseline",
-    "s2o": "paper baseline",
-    "zigzag": "paper baseline",
-    "dapf": "paper baseline",
-    "srl": "paper baseline",
-    "thomas-apf": "added (APF)",
-    "messinger-apf": "added (APF)",
-    "none": "reference (R2G)",
-}
 
 
 def write_markdown(

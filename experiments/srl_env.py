@@ -73,7 +73,7 @@ class SrlVectorEnv(gymnasium.vector.VectorEnv[FloatArray, FloatArray, FloatArray
         self._episode_seed = np.random.SeedSequence(0)
         self._episodes = 0
         self._sim: Simulation | None = None
-        self._method = _Driven()
+        self._method = _Driven()  # replaced by each reset; typed here
         self._ended = False
 
     def reset(
@@ -102,7 +102,9 @@ class SrlVectorEnv(gymnasium.vector.VectorEnv[FloatArray, FloatArray, FloatArray
     ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, dict[str, Any]]:
         actions = np.asarray(actions, dtype=np.float64)
         if actions.shape != (self.num_envs, ACTION_SIZE):
-            raise ValueError(f"actions of shape {actions.shape}, not {(self.num_envs, 3)}")
+            raise ValueError(
+                f"actions of shape {actions.shape}, not {(self.num_envs, ACTION_SIZE)}"
+            )
         no = np.zeros(self.num_envs, dtype=bool)
         if self._sim is None or self._ended:
             obs, _ = self.reset()

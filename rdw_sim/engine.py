@@ -149,9 +149,11 @@ def _walk(b: Batch, m: Method, moving: BoolArray) -> None:
     b.step_distance = s
     b.turn_step = w.rot
     finish_step(b.phase, w)
-    # A planned rotation gain is for the turn toward a new waypoint only: not for the
-    # small turns that correct a drift on the way (plan_step sends drifted walkers back).
-    b.rot_gain[w.started] = 1.0
+    if isinstance(m, PlanningMethod):
+        # A planned rotation gain is for the turn toward a new waypoint only: not for the
+        # small turns that correct a drift on the way (plan_step sends drifted walkers
+        # back). Steering methods never set one.
+        b.rot_gain[w.started] = 1.0
     _new_waypoints_and_segments(b, m, w)
 
 

@@ -20,7 +20,6 @@ from rdw_sim.methods.forces import (
     rotation_gain_turn,
     signed_bearing,
     steering_direction,
-    thomas_force,
 )
 
 
@@ -35,9 +34,6 @@ class ThomasAPF(SteeringMethod):
     """
 
     name = "thomas-apf"
-
-    def force(self, batch: Batch, x: FloatArray, y: FloatArray) -> tuple[FloatArray, FloatArray]:
-        return thomas_force(self.rooms, x, y)
 
     def steer(self, batch: Batch, dt: float) -> tuple[FloatArray, FloatArray]:
         fx, fy = self.force(batch, batch.px, batch.py)
