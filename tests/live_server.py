@@ -35,7 +35,9 @@ class LiveServer:
         return self.app.state.service
 
     def _run(self) -> None:
-        asyncio.run(self.server.serve(sockets=[self.sock]))
+        # The event loop `fairwalk serve` runs on (uvloop where installed), not asyncio's.
+        with asyncio.Runner(loop_factory=self.server.config.get_loop_factory()) as runner:
+            runner.run(self.server.serve(sockets=[self.sock]))
 
     def start(self) -> None:
         self.thread.start()

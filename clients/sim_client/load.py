@@ -13,6 +13,7 @@ import sys
 import time
 import urllib.parse
 from collections import Counter
+from collections.abc import Coroutine
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -156,9 +157,20 @@ def _percentiles(values: list[float]) -> dict[str, float]:
     }
 
 
+def _run(main: Coroutine[Any, Any, dict[str, Any]]) -> dict[str, Any]:
+    """Run the bots on uvloop where it is installed (the server's loop too): a bot then
+    costs this process less than the server it loads."""
+    try:
+        import uvloop
+    except ImportError:
+        return asyncio.run(main)
+    with asyncio.Runner(loop_factory=uvloop.new_event_loop) as runner:
+        return runner.run(main)
+
+
 def _worker(args: tuple[LoadPlan, list[tuple[str, list[str]]], int]) -> dict[str, Any]:
     plan, rooms, offset = args
-    return asyncio.run(run_rooms(plan, rooms, offset, live=False))
+    return _run(run_rooms(plan, rooms, offset, live=False))
 
 
 def run_load(plan: LoadPlan, *, live: bool = True) -> dict[str, Any]:
@@ -170,7 +182,7 @@ def run_load(plan: LoadPlan, *, live: bool = True) -> dict[str, Any]:
         raise LoadPlanError(f"duration must be in (0, {MAX_DURATION:g}] seconds")
     rooms = prepare(plan)
     if plan.procs <= 1:
-        result = asyncio.run(run_rooms(plan, rooms, 0, live))
+        result = _run(run_rooms(plan, rooms, 0, live))
     else:
         chunks = [rooms[i :: plan.procs] for i in range(plan.procs)]
         offsets = [i * len(rooms) for i in range(plan.procs)]

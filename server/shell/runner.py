@@ -17,6 +17,8 @@ def uvicorn_options(settings: Settings) -> dict[str, Any]:
     return {
         "host": settings.host,
         "port": settings.port,
+        "loop": "auto",  # uvloop where it is installed (a dependency but on Windows)
+        "http": "auto",  # httptools, likewise
         "ws": "websockets-sansio",
         "ws_per_message_deflate": False,
         # The service itself answers over-long frames with an error; this is the hard cap.
