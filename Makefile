@@ -36,9 +36,12 @@ $(RUN_STAMP): pyproject.toml $(BIN)/uv
 	$(COMPILE_KERNEL)
 	touch $(RUN_STAMP)
 
+# Collecting the suite once imports every module it uses and writes their bytecode, so the
+# workers that start together next read it rather than each compiling the same sources.
 $(TEST_STAMP): pyproject.toml $(BIN)/uv
 	$(UV) pip install --python $(BIN)/python -e '.[dev,experiments,cluster]'
 	$(COMPILE_KERNEL)
+	$(BIN)/pytest --collect-only -q -p no:cacheprovider >/dev/null
 	touch $(TEST_STAMP) $(RUN_STAMP)
 
 run: $(RUN_STAMP)
@@ -63,10 +66,11 @@ clients/web/node_modules/.installed: clients/web/package.json clients/web/packag
 test: $(TEST_STAMP) browser redis
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
-	# mypy checks beside the suite, whose four workers mostly wait on sockets and clocks:
-	# both must pass, and neither waits for the other.
+	# mypy checks beside the suite, whose workers mostly wait on sockets and clocks (six
+	# keep two cores busier than four; worksteal evens out the long tests at the end): both
+	# must pass, and neither waits for the other.
 	@$(BIN)/mypy fairwalk rdw_core rdw_sim server clients experiments tests bench & mypy=$$!; \
-		$(BIN)/pytest -n 4; tests=$$?; wait $$mypy; types=$$?; \
+		$(BIN)/pytest -n 6 --dist worksteal; tests=$$?; wait $$mypy; types=$$?; \
 		[ $$tests -eq 0 ] && [ $$types -eq 0 ] || { echo "make test: pytest $$tests, mypy $$types"; exit 1; }
 
 bench: $(TEST_STAMP)
