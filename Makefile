@@ -22,12 +22,16 @@ COMPILE_KERNEL := $(BIN)/python -c "from rdw_core.contact_kernel import compile_
 
 UV_VERSION := 0.13.14
 
+# Without ensurepip's own copy of pip, which takes 3.5 s to unpack: the system's pip puts uv
+# in the venv (pip's --python), or, where there is none, the venv's ensurepip does after all.
 $(VENV)/bin/python:
-	$(PYTHON) -m venv $(VENV)
+	$(PYTHON) -m venv --without-pip $(VENV)
 
 # Its own target, so a venv made before (or left half-made) still gets uv.
 $(BIN)/uv: $(VENV)/bin/python
-	$(BIN)/python -m pip install --quiet uv==$(UV_VERSION)
+	$(PYTHON) -m pip --python $(BIN)/python install --quiet uv==$(UV_VERSION) || \
+		{ $(BIN)/python -m ensurepip --default-pip && \
+		  $(BIN)/python -m pip install --quiet uv==$(UV_VERSION); }
 
 # The service alone needs only the package; the checks add the dev, experiment and cluster
 # extras.
@@ -37,11 +41,14 @@ $(RUN_STAMP): pyproject.toml $(BIN)/uv
 	touch $(RUN_STAMP)
 
 # Collecting the suite once imports every module it uses and writes their bytecode, so the
-# workers that start together next read it rather than each compiling the same sources.
+# workers that start together next read it rather than each compiling the same sources; the
+# kernel compiles beside it, on the other core.
 $(TEST_STAMP): pyproject.toml $(BIN)/uv
 	$(UV) pip install --python $(BIN)/python -e '.[dev,experiments,cluster]'
-	$(COMPILE_KERNEL)
-	$(BIN)/pytest --collect-only -q -p no:cacheprovider >/dev/null
+	@$(COMPILE_KERNEL) & kernel=$$!; \
+		$(BIN)/pytest --collect-only -q -p no:cacheprovider >$(VENV)/collected.txt; tests=$$?; \
+		[ $$tests -eq 0 ] || tail -40 $(VENV)/collected.txt; \
+		wait $$kernel && [ $$tests -eq 0 ]
 	touch $(TEST_STAMP) $(RUN_STAMP)
 
 run: $(RUN_STAMP)
