@@ -266,6 +266,7 @@ def test_a_fairwalk_room_plans_each_turn_toward_a_new_target_once() -> None:
     h.decide = False
     h.run(h.room.handle("a", Target(type="target", x=0.0, y=4.0), h.now))
     h.pose("a", (2.4, 1.0, 0.0), (0.0, 0.0, 0.0))
+    assert len(h.turns) == 2  # the new target's turn was asked for, and not yet answered
     stale = h.turns[-1]
     h.run(h.room.handle("a", Target(type="target", x=0.0, y=-4.0), h.now))
     assert h.room.apply_turn_decision("a", stale.turn, 1.3) == []

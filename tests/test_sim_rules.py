@@ -12,6 +12,7 @@ from rdw_core.params import ControllerParams
 from rdw_core.space import PhysicalSpace
 from rdw_sim import METHODS, SimConfig, simulate
 from rdw_sim.batch import Batch, fitting_dt
+from rdw_sim.methods.fairwalk import FairWalk
 from rdw_sim.walker import TURN, WALK
 from tests.spaces import irregular
 
@@ -75,13 +76,20 @@ def test_fairwalk_turns_users_within_the_rotation_gain_limits() -> None:
     P = ControllerParams()
     gains: set[float] = set()
 
+    class Recorded(FairWalk):
+        """The planner's own choices, before the engine's clip could hide one out of range."""
+
+        def turn_start(self, batch: Batch, t: int, j: int) -> float:
+            gain = super().turn_start(batch, t, j)
+            gains.add(round(gain, 6))
+            return gain
+
     def watch(b: Batch) -> None:
         assert ((b.rot_gain >= P.gain_r_min) & (b.rot_gain <= P.gain_r_max)).all()
-        gains.update(np.unique(b.rot_gain[b.phase == TURN]).round(6).tolist())
 
     spaces = [PhysicalSpace.rectangle(3, 3), irregular()]
     simulate(
-        spaces, "fairwalk", np.random.SeedSequence(6).spawn(3), P, SimConfig(distance=40), watch
+        spaces, Recorded(), np.random.SeedSequence(6).spawn(3), P, SimConfig(distance=40), watch
     )
     planned = gains - {1.0}
     assert planned and min(planned) >= P.gain_r_min and max(planned) <= P.gain_r_max

@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+from clients.sim_client.bot import Bot
 from rdw_core.space import PhysicalSpace
 from rdw_sim.seeding import children, np_random
 from rdw_sim.walker import Walker, move_on_arc, random_start, random_turn_target, turn_toward
@@ -97,3 +98,15 @@ def test_the_walker_steps_as_the_array_model_does() -> None:
     assert reached_count >= 10  # walked, arrived and turned again many times
     left = walker.turn_physically(walker.ph + 1.0, 0.25)
     assert left == pytest.approx(0.75)
+
+
+@pytest.mark.parametrize(
+    "bad", [{"translation": 0.0}, {"rotation": 0.0}, {"translation": -1.0}, {"curvature": math.nan}]
+)
+def test_a_bot_counts_gains_it_cannot_walk_under_and_keeps_its_own(bad: dict[str, float]) -> None:
+    bot = Bot("http://127.0.0.1:9", "rm_x", "sp_x")
+    good = {"type": "gains", "segment": 1, "curvature": 0.1, "translation": 1.2, "rotation": 0.9}
+    bot.handle(good)
+    bot.handle({**good, "segment": 2, **bad})
+    assert bot.stats.errors["bad_gains"] == 1
+    assert (bot.curvature, bot.translation, bot.rotation) == (0.1, 1.2, 0.9)

@@ -252,9 +252,14 @@ class Bot:
     def handle(self, msg: dict[str, Any]) -> None:
         kind = msg["type"]
         if kind == "gains":
-            self.curvature = float(msg["curvature"])
-            self.translation = float(msg["translation"])
-            self.rotation = float(msg.get("rotation", 1.0))
+            curvature = float(msg["curvature"])
+            translation = float(msg["translation"])
+            rotation = float(msg.get("rotation", 1.0))
+            if not (math.isfinite(curvature) and translation > 0 and rotation > 0):
+                # A walker divides by both gains: counted as the server's error, not applied.
+                self.stats.errors["bad_gains"] += 1
+                return
+            self.curvature, self.translation, self.rotation = curvature, translation, rotation
             self.stats.rotation_gains.append(self.rotation)
             self.stats.segments.append(int(msg["segment"]))
         elif kind == "reset":
