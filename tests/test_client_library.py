@@ -15,26 +15,29 @@ FLAGS = ["--noEmit", "--strict", "--target", "es2022", "--module", "es2022",
          "--moduleResolution", "bundler", "--lib", "es2022,dom"]  # fmt: skip
 
 
-def tsc(source: Path) -> subprocess.CompletedProcess[str]:
+def tsc(*sources: Path) -> subprocess.CompletedProcess[str]:
     assert TSC.exists(), "clients/web/node_modules is missing: `make test` runs npm ci there"
     return subprocess.run(
-        [str(TSC), *FLAGS, str(source)], capture_output=True, text=True, timeout=120
+        [str(TSC), *FLAGS, *map(str, sources)], capture_output=True, text=True, timeout=120
     )
 
 
 def test_the_example_type_checks_and_a_wrong_call_does_not(tmp_path: Path) -> None:
-    done = tsc(WEB / "example.ts")
-    assert done.returncode == 0, done.stdout
+    # One compiler run for both (its start is most of its time): every error it reports
+    # must be the wrong call's, so the example itself checks clean.
     wrong = WEB / "wrong.example.ts"
     wrong.write_text(
         'import { FairWalkClient } from "./fairwalk.js";\n'
         "new FairWalkClient().pose({ x: 1, y: 2 }, { x: 0, y: 0, heading: 0 });\n"
     )
     try:
-        refused = tsc(wrong)
+        done = tsc(WEB / "example.ts", wrong)
     finally:
         wrong.unlink()
-    assert refused.returncode != 0 and "heading" in refused.stdout
+    errors = [line for line in done.stdout.splitlines() if ": error TS" in line]
+    assert done.returncode != 0 and errors, done.stdout
+    assert all("wrong.example.ts(" in line for line in errors), done.stdout
+    assert "heading" in done.stdout
 
 
 def test_the_readme_shows_the_example_as_it_is_checked() -> None:
