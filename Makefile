@@ -40,16 +40,20 @@ $(RUN_STAMP): pyproject.toml $(BIN)/uv
 	$(COMPILE_KERNEL)
 	touch $(RUN_STAMP)
 
-# Collecting the suite once imports every module it uses and writes their bytecode, so the
-# workers that start together next read it rather than each compiling the same sources; the
-# kernel compiles beside it, on the other core.
 $(TEST_STAMP): pyproject.toml $(BIN)/uv
 	$(UV) pip install --python $(BIN)/python -e '.[dev,experiments,cluster]'
-	@$(COMPILE_KERNEL) & kernel=$$!; \
-		$(BIN)/pytest --collect-only -q -p no:cacheprovider >$(VENV)/collected.txt; tests=$$?; \
-		[ $$tests -eq 0 ] || tail -40 $(VENV)/collected.txt; \
-		wait $$kernel && [ $$tests -eq 0 ]
+	rm -f $(WARM)
 	touch $(TEST_STAMP) $(RUN_STAMP)
+
+# What a fresh install needs once more before the suite, done while mypy checks beside it
+# (mypy's first run takes a core for 15 s): the kernel compiled into numba's cache, and the
+# suite collected once, which imports every module it uses and writes their bytecode, so
+# the workers that start together next read it rather than each compiling the same sources.
+WARM := $(VENV)/.warm
+WARM_UP = { $(COMPILE_KERNEL) & kernel=$$!; \
+	if $(BIN)/pytest --collect-only -q -p no:cacheprovider >$(VENV)/collected.txt; \
+	then wait $$kernel && touch $(WARM); \
+	else tail -40 $(VENV)/collected.txt; wait $$kernel; false; fi; }
 
 run: $(RUN_STAMP)
 	$(BIN)/fairwalk serve
@@ -77,7 +81,8 @@ test: $(TEST_STAMP) browser redis
 	# keep two cores busier than four; worksteal evens out the long tests at the end): both
 	# must pass, and neither waits for the other.
 	@$(BIN)/mypy fairwalk rdw_core rdw_sim server clients experiments tests bench & mypy=$$!; \
-		$(BIN)/pytest -n 6 --dist worksteal; tests=$$?; wait $$mypy; types=$$?; \
+		{ [ -f $(WARM) ] || $(WARM_UP); } && $(BIN)/pytest -n 6 --dist worksteal; tests=$$?; \
+		wait $$mypy; types=$$?; \
 		[ $$tests -eq 0 ] && [ $$types -eq 0 ] || { echo "make test: pytest $$tests, mypy $$types"; exit 1; }
 
 bench: $(TEST_STAMP)
