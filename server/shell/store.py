@@ -85,9 +85,10 @@ class Store:
         while not stop:
             batch = [self._queue.get()]
             # Group commit by time: gather for ``commit_interval`` after the first item, then
-            # commit, whatever the load (a few commits a second, each bounded in age).
+            # commit, whatever the load (a few commits a second, each bounded in age). A stop
+            # is the last item ever queued: commit at once rather than wait out the interval.
             closes = time.monotonic() + self._commit_interval
-            while (left := closes - time.monotonic()) > 0:
+            while batch[-1] is not _STOP and (left := closes - time.monotonic()) > 0:
                 try:
                     batch.append(self._queue.get(timeout=left))
                 except queue.Empty:
@@ -120,7 +121,7 @@ class Store:
         self.submit(lambda conn: None).result(timeout=30)
 
     def close(self) -> None:
-        self.flush()
+        """Commit everything queued so far (the stop comes after it) and end the writer."""
         self._queue.put(_STOP)
         self._thread.join(timeout=30)
 
