@@ -72,7 +72,8 @@ def test_websockets_from_other_origins_are_refused(tmp_path: Path) -> None:
         async def scenario() -> None:
             room = await new_room(server.http)
             url = f"ws://127.0.0.1:{server.port}/v1/rooms/{room}/spectate"
-            for origin in ("https://evil.example", "http://127.0.0.1:1"):
+            # The last is no URL at all (urlsplit raises on it): refused, not a 500.
+            for origin in ("https://evil.example", "http://127.0.0.1:1", "http://["):
                 with pytest.raises(websockets.InvalidStatus) as refused:
                     await websockets.connect(url, origin=origin, open_timeout=5)  # type: ignore[arg-type]
                 assert refused.value.response.status_code == 403

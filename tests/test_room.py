@@ -11,7 +11,7 @@ import pytest
 from rdw_core.params import ControllerParams
 from rdw_core.skeleton import SkeletonTable
 from rdw_core.space import PhysicalSpace
-from server.errors import RoomError
+from server.errors import ProtocolError, RoomError
 from server.room.effects import (
     Close,
     DecideReset,
@@ -22,7 +22,7 @@ from server.room.effects import (
     Send,
 )
 from server.room.messages import Encoded
-from server.room.protocol import Ping, Pose, ResetDone, Target, parse_client_message
+from server.room.protocol import Ping, Pose, ResetDone, SetProps, Target, parse_client_message
 from server.room.room import Room
 from server.room.state import Phase, RoomConfig
 
@@ -330,3 +330,60 @@ def test_reset_triggers_earlier_for_a_player_with_a_slow_connection() -> None:
 
     fast, slow = trigger_x(0.02), trigger_x(0.6)
     assert slow < fast - 0.2  # 0.6 s round trip at 1 m/s: due about 0.3 m earlier
+
+
+@pytest.mark.parametrize(
+    ("frame", "code", "named"),
+    [
+        ('{"type": []}', "unknown_type", "[]"),
+        ('{"type": {"a": 1}}', "unknown_type", "{'a': 1}"),
+        ('{"type": "ping", "t": "5"}', "invalid_message", "ping.t"),
+        ('{"type": "hello", "protocol": "1"}', "invalid_message", "hello.protocol"),
+        ('{"type": "reset_done", "reset_id": true}', "invalid_message", "reset_done.reset_id"),
+        (
+            '{"type": "pose", "seq": 1, "physical": {"x": "1.5", "y": 0, "heading": 0},'
+            ' "virtual": {"x": 0, "y": 0, "heading": false}}',
+            "invalid_message",
+            "pose.physical.x",
+        ),
+    ],
+)
+def test_frames_of_the_wrong_type_are_refused_not_converted(
+    frame: str, code: str, named: str
+) -> None:
+    with pytest.raises(ProtocolError) as refused:
+        parse_client_message(frame)
+    assert refused.value.code.value == code and named in refused.value.message
+
+
+def test_whole_numbers_and_arrays_still_fill_numbers_and_tuples() -> None:
+    pose = parse_client_message(
+        '{"type": "pose", "seq": 3, "physical": {"x": 1, "y": 2, "heading": 0},'
+        ' "virtual": {"x": 0, "y": 0, "heading": 0},'
+        ' "head": {"position": [0, 1.7, 0], "orientation": [0, 0, 0, 1]}}'
+    )
+    assert isinstance(pose, Pose) and pose.physical.x == 1.0 and pose.head is not None
+    assert pose.head.position == (0.0, 1.7, 0.0)
+
+
+def test_property_changes_share_the_event_budget_and_a_no_op_reaches_only_its_sender() -> None:
+    h = Harness()
+    h.join("a", SMALL)
+    h.join("b", SMALL)
+    h.run(h.room.handle("a", SetProps(type="set_props", props={"door": "open"}), h.now))
+    seen_by_b = len([m for m in h.inbox["b"] if m["type"] == "props"])
+    # The same value again changes nothing: the sender hears the version, nobody else.
+    h.run(h.room.handle("a", SetProps(type="set_props", props={"door": "open"}), h.now))
+    assert h.last("a", "props")["version"] == 1
+    h.run(h.room.handle("a", SetProps(type="set_props", props={"gone": None}), h.now))
+    assert h.last("a", "props")["version"] == 1
+    assert len([m for m in h.inbox["b"] if m["type"] == "props"]) == seen_by_b
+    # A flood of tiny changes, each of which re-sends all the properties to everyone, runs
+    # out of the budget events have (bursts of twice the rate) at the same instant.
+    burst = int(2 * h.room.state.config.event_rate)
+    for i in range(burst + 5):
+        h.run(h.room.handle("a", SetProps(type="set_props", props={"n": i}), h.now))
+    errors = [m for m in h.inbox["a"] if m["type"] == "error"]
+    assert errors and all(e["code"] == "event_rate_limited" for e in errors)
+    assert "property change" in errors[0]["message"]
+    assert h.room.state.props_version < 1 + burst + 5

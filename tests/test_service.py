@@ -169,7 +169,7 @@ def test_tokens_are_checked(srv: LiveServer, tmp_path: Path) -> None:
 
 def test_frame_limit_and_rate_limit(tmp_path: Path) -> None:
     async def scenario(server: LiveServer) -> None:
-        _, (a, b, _c) = await join_three(server)
+        _, (a, b, c) = await join_three(server)
         for _ in range(60):
             await b.send(type="ping", t=0.0)
         assert (await b.expect("error"))["code"] == "rate_limited"
@@ -178,6 +178,29 @@ def test_frame_limit_and_rate_limit(tmp_path: Path) -> None:
         with pytest.raises(websockets.ConnectionClosed):
             await a.expect("never")
         assert a.ws.close_code == 1009
+        # The limit is in bytes: 5,000 four-byte characters are 20,000 bytes, though only
+        # 5,000 characters once decoded.
+        await c.send_raw(
+            json.dumps({"type": "ping", "t": 0, "pad": "\U0001f600" * 5_000}, ensure_ascii=False)
+        )
+        assert (await c.expect("error"))["code"] == "frame_too_large"
+        # And it holds for the hello too.
+        rid, space = await new_room(server.http), await new_space(server.http, 5, 5)
+        s = await seat(server.http, rid, space, "big")
+        big = await connect(s["ws_url"])
+        await big.send(
+            json.dumps(
+                {
+                    "type": "hello",
+                    "protocol": 1,
+                    "seat_token": s["seat_token"],
+                    "pad": "\U0001f600" * 5_000,
+                },
+                ensure_ascii=False,
+            )
+        )
+        assert json.loads(await asyncio.wait_for(big.recv(), 5))["code"] == "frame_too_large"
+        await big.close()
 
     with live_server(tmp_path, max_messages_per_second=10.0) as server:
         run(lambda: scenario(server), 20)

@@ -202,6 +202,14 @@ def parse_client_message(raw: str | bytes) -> ClientMessage:
     """Parse one frame; raises :class:`ProtocolError` naming what is wrong."""
     if isinstance(raw, bytes):
         raise ProtocolError(ErrorCode.BINARY_FRAME, "frames are JSON text, not binary")
+    # Strict: a number sent as a string, or a boolean for a number, is the wrong type, not
+    # something to convert (JSON's arrays still fill the tuples: strict JSON mode allows it).
+    # A good frame is parsed and checked in one call; a bad one is taken apart below to
+    # name what is wrong.
+    try:
+        return CLIENT_MESSAGE.validate_json(raw, strict=True)
+    except ValidationError as exc:
+        invalid = exc
     try:
         data = orjson.loads(raw)
     except orjson.JSONDecodeError as exc:
@@ -209,14 +217,18 @@ def parse_client_message(raw: str | bytes) -> ClientMessage:
     if not isinstance(data, dict):
         raise ProtocolError(ErrorCode.INVALID_MESSAGE, "a message must be a JSON object")
     kind = data.get("type")
-    if kind not in KNOWN_TYPES:
+    if not isinstance(kind, str) or kind not in KNOWN_TYPES:  # a list is not even hashable
         raise ProtocolError(ErrorCode.UNKNOWN_TYPE, f"unknown message type {kind!r}")
-    try:
-        return CLIENT_MESSAGE.validate_python(data)
-    except ValidationError as exc:
-        codes = {e["type"] for e in exc.errors()} & _SIZE_CODES
-        code = ErrorCode(codes.pop()) if codes else ErrorCode.INVALID_MESSAGE
-        raise ProtocolError(code, _describe(exc)) from None
+    if any(e["type"] == "json_invalid" for e in invalid.errors()):
+        # Nested past the validator's own JSON limit, which orjson's is above: the check
+        # on the parsed data names the field and its depth, where it can.
+        try:
+            CLIENT_MESSAGE.validate_python(data)
+        except ValidationError as deeper:
+            invalid = deeper
+    codes = {e["type"] for e in invalid.errors()} & _SIZE_CODES
+    code = ErrorCode(codes.pop()) if codes else ErrorCode.INVALID_MESSAGE
+    raise ProtocolError(code, _describe(invalid))
 
 
 def _describe(exc: ValidationError) -> str:

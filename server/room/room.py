@@ -171,7 +171,7 @@ class Room:
                 case Event():
                     return world.on_event(self.state, player, message, now)
                 case SetProps():
-                    return world.on_set_props(self.state, player, message)
+                    return world.on_set_props(self.state, player, message, now)
                 case _:
                     raise ProtocolError(ErrorCode.INVALID_MESSAGE, "hello was already accepted")
         except ProtocolError as exc:

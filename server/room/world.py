@@ -111,7 +111,10 @@ def sync(room: RoomState, now: float) -> list[Effect]:
     return effects
 
 
-def on_event(room: RoomState, player: Player, event: Event, now: float) -> list[Effect]:
+def _spend_relay_token(room: RoomState, player: Player, now: float, what: str) -> None:
+    """Events and property changes share one budget (a token bucket, bursts of twice the
+    rate): each is relayed to every other player, so a cheap message must not become a
+    flood for them (a 40-byte change re-sends all 16 KiB of the properties)."""
     cfg = room.config
     burst = 2 * cfg.event_rate
     player.event_tokens = min(
@@ -121,9 +124,13 @@ def on_event(room: RoomState, player: Player, event: Event, now: float) -> list[
     if player.event_tokens < 1:
         raise ProtocolError(
             ErrorCode.EVENT_RATE_LIMITED,
-            f"over {cfg.event_rate:g} events a second; event {event.name!r} was not sent",
+            f"over {cfg.event_rate:g} events and property changes a second; {what} was not sent",
         )
     player.event_tokens -= 1
+
+
+def on_event(room: RoomState, player: Player, event: Event, now: float) -> list[Effect]:
+    _spend_relay_token(room, player, now, f"event {event.name!r}")
     if event.to is not None:
         addressee = room.players.get(event.to)
         if event.to == player.player_id or addressee is None or not addressee.connected:
@@ -138,14 +145,18 @@ def on_event(room: RoomState, player: Player, event: Event, now: float) -> list[
     return [Send(to, relayed), Log("event", player.player_id, logged)]
 
 
-def on_set_props(room: RoomState, player: Player, change: SetProps) -> list[Effect]:
-    """Compare-and-set: refused (with the current properties) when ``expect`` is stale."""
+def on_set_props(room: RoomState, player: Player, change: SetProps, now: float) -> list[Effect]:
+    """Compare-and-set: refused (with the current properties) when ``expect`` is stale. A
+    change that changes nothing is answered to its sender alone, at the same version."""
     pid = player.player_id
+    current = Props(version=room.props_version, values=dict(room.props), changed={}, by=None)
     if change.expect is not None and change.expect != room.props_version:
-        current = Props(version=room.props_version, values=dict(room.props), changed={}, by=None)
         return [Send((pid,), _conflict(room, change.expect)), Send((pid,), current)]
+    _spend_relay_token(room, player, now, "the property change")
     values = {**room.props, **change.props}
     values = {k: v for k, v in values.items() if v is not None}
+    if values == room.props:
+        return [Send((pid,), current)]
     size = len(orjson.dumps(values))
     if size > MAX_PROPS:
         raise ProtocolError(

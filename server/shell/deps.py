@@ -103,7 +103,11 @@ def origin_allowed(conn: HTTPConnection) -> bool:
     allowed: tuple[str, ...] = conn.app.state.service.settings.cors_origins
     if origin in allowed or "*" in allowed:
         return True
-    return urlsplit(origin).netloc == conn.headers.get("host")
+    try:
+        netloc = urlsplit(origin).netloc
+    except ValueError:  # "http://[" and the like: no origin anyone could allow
+        return False
+    return netloc == conn.headers.get("host")
 
 
 def finite(value: Any) -> Any:

@@ -149,6 +149,14 @@ async def player_session(service: Service, websocket: WebSocket, room_id: str) -
         return
     if raw is None:
         return
+    if frame_size(raw) > service.settings.max_frame:
+        await _refuse(
+            websocket,
+            ErrorCode.FRAME_TOO_LARGE,
+            f"frames are limited to {service.settings.max_frame} bytes",
+            CloseCode.TOO_BIG,
+        )
+        return
     try:
         player_id, effects = open_session(live.room, raw, service.signer, service.now())
     except ProtocolError as exc:
@@ -190,7 +198,7 @@ async def _pump(service: Service, live: LiveRoom, conn: Connection) -> None:
         if raw is None:
             return
         service.metrics.messages_in.inc()
-        if len(raw) > service.settings.max_frame:
+        if frame_size(raw) > service.settings.max_frame:
             service.send_error(
                 conn,
                 ErrorCode.FRAME_TOO_LARGE,
@@ -227,6 +235,14 @@ async def _pump(service: Service, live: LiveRoom, conn: Connection) -> None:
             )
             continue
         service.dispatch(live, effects)
+
+
+def frame_size(raw: str | bytes) -> int:
+    """A frame's size in bytes, as the limit is stated (a text frame arrives decoded: one
+    character of it may have been four bytes)."""
+    if isinstance(raw, bytes) or raw.isascii():
+        return len(raw)
+    return len(raw.encode())
 
 
 async def _receive_frame(ws: WebSocket) -> str | bytes | None:
