@@ -35,10 +35,20 @@ class PhysicalSpace:
     leave room for (the default of :class:`~rdw_core.params.ControllerParams`).
     """
 
-    __slots__ = ("_clearances", "_key", "_outlines", "boundary", "name", "obstacles", "walkable")
+    __slots__ = (
+        "_clearances",
+        "_key",
+        "_outlines",
+        "boundary",
+        "name",
+        "obstacle_rings",
+        "obstacles",
+        "walkable",
+    )
 
     boundary: FloatArray
-    obstacles: tuple[FloatArray, ...]
+    obstacles: tuple[FloatArray, ...]  # merged: one outline per solid block of furniture
+    obstacle_rings: tuple[FloatArray, ...]  # as given (counter-clockwise), for to_dict
     name: str
     walkable: Polygon | MultiPolygon
 
@@ -85,6 +95,13 @@ class PhysicalSpace:
         self.obstacles = tuple(
             np.asarray(orient(p, sign=1.0).exterior.coords[:-1], dtype=np.float64)
             for p in _polygons(merged)
+        )
+        # The merged outlines lose a floor that obstacles enclose (four bars around a
+        # courtyard merge into one block with a hole): the layout is written back as given,
+        # so that reading it again gives the same walkable floor, and the same tables.
+        self.obstacle_rings = tuple(
+            np.asarray(orient(p, sign=1.0).exterior.coords[:-1], dtype=np.float64)
+            for p in obstacle_polys
         )
         self.name = name
         self.walkable = walkable
@@ -146,7 +163,7 @@ class PhysicalSpace:
         return {
             "name": self.name,
             "boundary": self.boundary.tolist(),
-            "obstacles": [o.tolist() for o in self.obstacles],
+            "obstacles": [o.tolist() for o in self.obstacle_rings],
         }
 
     @classmethod

@@ -63,6 +63,23 @@ def test_round_trip_through_plain_data() -> None:
         assert again.area == pytest.approx(space.area)
 
 
+def test_obstacles_around_a_courtyard_read_back_with_the_courtyard() -> None:
+    # Four bars that merge into one block with a hole: the merged outline alone would
+    # fill the 4 x 4 m courtyard in (and a table built from it would fit another room).
+    bars = [
+        [(3, 3), (9, 3), (9, 4), (3, 4)],
+        [(3, 8), (9, 8), (9, 9), (3, 9)],
+        [(3, 3), (4, 3), (4, 9), (3, 9)],
+        [(8, 3), (9, 3), (9, 9), (8, 9)],
+    ]
+    space = PhysicalSpace([(0, 0), (12, 0), (12, 12), (0, 12)], bars)
+    assert len(space.obstacles) == 1
+    assert space.area == pytest.approx(144 - 36 + 16)
+    again = PhysicalSpace.from_dict(space.to_dict())
+    assert again.content_key == space.content_key
+    assert again.area == pytest.approx(space.area)
+
+
 def test_from_dict_rejects_missing_boundary() -> None:
     with pytest.raises(InvalidSpaceError, match="no 'boundary'"):
         PhysicalSpace.from_dict({"obstacles": []})

@@ -195,7 +195,7 @@ async def validate_space(layout: LayoutIn, svc: ServiceDep, _: WriterDep) -> Val
         area=space.area,
         build_cost=cost,
         boundary=space.boundary.tolist(),
-        obstacles=[o.tolist() for o in space.obstacles],
+        obstacles=[o.tolist() for o in space.obstacle_rings],
     )
     if cost <= svc.settings.max_preview_cost:
         try:
