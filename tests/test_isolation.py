@@ -97,6 +97,9 @@ def test_layouts_are_refused_cheapest_check_first(tmp_path: Path) -> None:
         assert status == 422 and "obstacles" in body["detail"] and "1000" in body["detail"], body
         status, body = announce_body(server.port, "/v1/spaces", 60_000_000)
         assert status == 413, body
+        # The body limit's answer is a problem like every other error, naming the limit.
+        problem = json.loads(body)
+        assert problem["code"] == "body_too_large" and "1000000 bytes" in problem["detail"]
         status, body = http("POST", f"{base}/v1/spaces", {"boundary": square, "name": "n" * 300})
         assert status == 422 and "name" in body["detail"]
         xr = {"bounds_geometry": [{"x": 0, "z": 0}, {"x": 1, "z": 0}, {"x": 1, "z": 1}]}

@@ -9,6 +9,7 @@ from fastapi import FastAPI
 from fastapi.exceptions import RequestValidationError
 from fastapi.middleware.cors import CORSMiddleware
 from starlette.exceptions import HTTPException as StarletteHTTPException
+from starlette.middleware.body_limit import RequestBodyLimitMiddleware
 from starlette.middleware.trustedhost import TrustedHostMiddleware
 
 from server.shell import problems, routes_cluster, routes_pages, routes_rooms, routes_spaces
@@ -36,8 +37,6 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         title="FairWalk",
         version="0.1.0",
         lifespan=lifespan,
-        # Refused on the announced length, or as a streamed body passes it.
-        max_body_size=settings.max_body,
         description="Multi-user redirected walking for players in separate rooms.",
         # Served from the package's own copies (routes_pages.docs), so /docs works offline.
         docs_url=None,
@@ -52,6 +51,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             allow_methods=["*"],
             allow_headers=["*"],
         )
+    # The body limit: refused on the announced length, or as a streamed body passes it
+    # (Starlette's own middleware, as FastAPI's max_body_size adds it, but where the next
+    # one, outside it, can turn its plain-text 413 into a problem).
+    app.add_middleware(RequestBodyLimitMiddleware, max_body_size=settings.max_body)
+    app.add_middleware(problems.PlainTooLargeAsProblem, max_body=settings.max_body)
     app.add_exception_handler(RequestValidationError, problems.invalid_request)
     app.add_exception_handler(StarletteHTTPException, problems.http_error)
     if not api_keys and not settings.insecure:

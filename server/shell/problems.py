@@ -15,6 +15,7 @@ from fastapi.encoders import jsonable_encoder
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from starlette.exceptions import HTTPException as StarletteHTTPException
+from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 TYPE_BASE = "https://github.com/fairwalk/fairwalk/blob/main/docs/protocol.md#"
 
@@ -80,3 +81,41 @@ async def invalid_request(_: Request, exc: Exception) -> JSONResponse:
     detail = "; ".join(parts) + (f"; and {len(errors) - 5} more" if len(errors) > 5 else "")
     listed = [{k: v for k, v in e.items() if k in ("loc", "msg", "type")} for e in errors]
     return problem(422, detail, "invalid_request", errors=listed)
+
+
+class PlainTooLargeAsProblem:
+    """The body limit (Starlette's, behind FastAPI's ``max_body_size``) answers 413 itself,
+    in plain text, outside the exception handlers: rewritten here as the same problem
+    every other error is, naming the limit."""
+
+    def __init__(self, app: ASGIApp, max_body: int) -> None:
+        self.app = app
+        body = problem(413, f"the request body is over {max_body} bytes", "body_too_large")
+        self._body = bytes(body.body)
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        replaced = False
+
+        async def send_problem(message: Message) -> None:
+            nonlocal replaced
+            if message["type"] == "http.response.start" and message["status"] == 413:
+                headers = dict(message.get("headers", []))
+                if headers.get(b"content-type", b"").startswith(b"text/plain"):
+                    replaced = True
+                    await send({
+                        "type": "http.response.start",
+                        "status": 413,
+                        "headers": [
+                            (b"content-type", b"application/problem+json"),
+                            (b"content-length", str(len(self._body)).encode()),
+                        ],
+                    })  # fmt: skip
+                    await send({"type": "http.response.body", "body": self._body})
+                    return
+            if not replaced:  # else: the plain text's own body, already replaced
+                await send(message)
+
+        await self.app(scope, receive, send_problem)
