@@ -35,6 +35,10 @@ from rdw_core.errors import RdwError
 from rdw_core.params import FloatArray
 
 _TINY_CURVATURE = 1e-12
+# A hit this close to the pose (metres) is at the pose: a pose on the buffer's edge, heading
+# in, meets it at arc length 0, though rounding may put the hit a hair behind it, and its
+# angle a whole turn (or, on a straight path, an infinity) away.
+AT_START = 1e-9
 _TWO_PI = 2.0 * np.pi
 
 
@@ -150,7 +154,9 @@ class _Frame:
         ak = np.abs(kk)
         bent = ak > _TINY_CURVATURE
         phi = np.mod(np.arctan2(ak * hx, 1.0 - kk * hy), _TWO_PI)
-        out[ok] = np.where(bent, phi / np.where(bent, ak, 1.0), np.where(hx >= 0.0, hx, np.inf))
+        length = np.where(bent, phi / np.where(bent, ak, 1.0), np.where(hx >= 0.0, hx, np.inf))
+        at_start = (np.abs(hx) <= AT_START) & (np.abs(hy) <= AT_START)
+        out[ok] = np.where(at_start, 0.0, length)
         return out
 
 

@@ -21,6 +21,7 @@ from typing import Any
 import numba
 import numpy as np
 
+from rdw_core.contact import AT_START
 from rdw_core.params import FloatArray
 
 _TINY_CURVATURE = 1e-12
@@ -42,6 +43,8 @@ def _jit(**options: Any) -> Callable[[Any], Any]:
 
 @_jit(inline="always")
 def _arc_length(k: float, qx: float, qy: float) -> float:
+    if abs(qx) <= AT_START and abs(qy) <= AT_START:
+        return 0.0  # the pose itself, a rounding's width behind: not a whole turn later
     ak = abs(k)
     if ak > _TINY_CURVATURE:
         phi = math.atan2(ak * qx, 1.0 - k * qy) % _TWO_PI

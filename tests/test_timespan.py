@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 import shapely
 
-from rdw_core.contact import contact_distance
+from rdw_core.contact import contact_distance, contact_distance_reference
 from rdw_core.params import ControllerParams
+from rdw_core.skeleton import SkeletonTable
 from rdw_core.space import PhysicalSpace
 from rdw_core.timespan import candidate_walk_times, max_walk_time
 from tests.reference import reference_contact
@@ -61,6 +62,24 @@ def test_inside_the_band_only_heading_toward_the_wall_is_due() -> None:
     # Three degrees away from the wall, bending back: due where the heading turns parallel.
     a = math.radians(3)
     assert contact_distance(c, 2.5, 0.2, a, -1 / 7.5) == pytest.approx(7.5 * a, abs=1e-9)
+
+
+@pytest.mark.parametrize("trace", [contact_distance, contact_distance_reference])
+def test_a_pose_on_the_edge_of_the_buffer_heading_in_is_due_at_once(trace: object) -> None:
+    # The grid cell (0.25, 2.75) of a 4 m square at a 0.25 m buffer lies on the buffer's
+    # edge to rounding; heading into the band it meets the edge at once, not a whole
+    # circle (2 pi R) or an infinity later.
+    P = ControllerParams(buffer=0.25)
+    clearance = PhysicalSpace.rectangle(4, 4).clearance(P.buffer)
+    assert callable(trace)
+    lengths = trace(clearance, 0.25, 2.75, 2 * math.pi / 3, P.curvatures)
+    assert np.all(lengths < 1e-6), lengths
+    # Heading away from that wall the walk is the room's width less the buffers.
+    away = trace(clearance, 0.25, 2.75, 0.0, 0.0)
+    assert float(away) == pytest.approx(3.5)
+    table = SkeletonTable.build(PhysicalSpace.rectangle(4, 4), P)
+    assert np.isfinite(table.t_max).all() and np.isfinite(table.escapability).all()
+    assert float(table.t_max.max()) <= 2 * math.hypot(4, 4)
 
 
 def test_outside_the_room_is_zero() -> None:
