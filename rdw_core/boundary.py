@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 import shapely
+import shapely.ops
 from shapely.geometry import MultiPolygon, Polygon
 
 from rdw_core.errors import RdwError
@@ -152,6 +153,7 @@ class Clearance:
 
     __slots__ = (
         "_arrays",
+        "_core",
         "_edge_rows",
         "_rule_rows",
         "buffer",
@@ -193,6 +195,7 @@ class Clearance:
             )
         ]  # fmt: skip
         self._rule_rows = [(float(v[0]), float(v[1])) for v in self.rule_vertices]
+        self._core: Polygon | MultiPolygon | None = None  # built on first need (inward_heading)
 
     @property
     def arrays(self) -> KernelArrays:
@@ -207,6 +210,19 @@ class Clearance:
     def inside(self, x: FloatArray | float, y: FloatArray | float) -> Any:
         """Boolean array: the points lie in the walkable region (boundary included)."""
         return shapely.intersects_xy(self.region, x, y)
+
+    def inward_heading(self, x: float, y: float) -> float:
+        """The heading from ``(x, y)`` straight to the nearest point clear of every wall by
+        the buffer: the way back in for someone outside the room, or with no path that is
+        not due at once (every walk zero long, so the longest says nothing)."""
+        if self._core is None:
+            self._core = self.region.buffer(-self.buffer)
+        core = self._core if not self._core.is_empty else self.region
+        here = shapely.Point(x, y)
+        _, there = shapely.ops.nearest_points(here, core)
+        if there.distance(here) <= 1e-9:  # clear already: face the middle of the free floor
+            there = core.representative_point()
+        return math.atan2(there.y - y, there.x - x)
 
     def wall_distance(self, x: FloatArray, y: FloatArray) -> FloatArray:
         """Distance ``(N,)`` from each point to the nearest wall or obstacle edge."""

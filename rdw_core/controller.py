@@ -183,7 +183,10 @@ class MultiUserController:
         out = []
         for g, u in enumerate(users):
             time = float(flat[g, best[g]]) * p.gain_t_max / u.speed
-            out.append(_Longest(time, float(headings[j[g]]), float(p.curvatures[c[g]])))
+            if time > 0:
+                out.append(_Longest(time, float(headings[j[g]]), float(p.curvatures[c[g]])))
+            else:  # every path is due at once (outside the room, say): the first says nothing
+                out.append(_Longest(0.0, full[g].inward_heading(u.x, u.y), 0.0))
         return out
 
     def _trace_shortlist(

@@ -55,7 +55,8 @@ class ControllerParams:
             "gain_t_max": math.isfinite(self.gain_t_max) and self.gain_t_max >= self.gain_t_min,
             "gain_r_min": math.isfinite(self.gain_r_min) and 0 < self.gain_r_min <= 1,
             "gain_r_max": math.isfinite(self.gain_r_max) and self.gain_r_max >= 1,
-            "buffer": math.isfinite(self.buffer) and self.buffer >= 0,
+            # Positive: at 0 the rule fires only once a user is already outside.
+            "buffer": math.isfinite(self.buffer) and self.buffer > 0,
             "reach_solver": self.reach_solver in ("exact", "discrete"),
             "segment_policy": self.segment_policy in ("longest", "skeleton"),
         }

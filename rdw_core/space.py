@@ -199,9 +199,13 @@ def _count_points(raw: Any) -> int:
 
 def _ring(raw: PointsLike, what: str) -> FloatArray:
     try:
-        pts = np.asarray(raw, dtype=np.float64)
+        given = np.asarray(raw)
     except (TypeError, ValueError):
         raise InvalidSpaceError(f"{what} must be a list of [x, y] points") from None
+    # "1.5" and true are not coordinates (numpy would take a true among numbers for a 1).
+    if given.dtype.kind not in "iuf" or _has_bool(raw):
+        raise InvalidSpaceError(f"{what} must be a list of [x, y] points given as numbers")
+    pts = given.astype(np.float64)
     if pts.ndim != 2 or pts.shape[1] != 2:
         raise InvalidSpaceError(f"{what} must be a list of [x, y] points")
     if not np.isfinite(pts).all():
@@ -222,6 +226,12 @@ def _ring(raw: PointsLike, what: str) -> FloatArray:
     if not LinearRing(pts).is_simple:
         raise InvalidSpaceError(f"{what} is self-intersecting")
     return pts
+
+
+def _has_bool(raw: Any) -> bool:
+    return isinstance(raw, list | tuple) and any(
+        isinstance(v, bool) for p in raw if isinstance(p, list | tuple) for v in p
+    )
 
 
 def _polygons(geom: Any) -> list[Polygon]:

@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+import shapely
 
 from rdw_core.controller import MultiUserController, Role, UserState
 from rdw_core.params import ControllerParams
@@ -13,6 +14,7 @@ from rdw_core.reach import reachable
 from rdw_core.skeleton import SkeletonTable
 from rdw_core.space import PhysicalSpace
 from rdw_core.timespan import max_walk_time
+from server.room.resets import safe_heading
 from tests.reference import path_points
 
 P = ControllerParams()
@@ -191,3 +193,24 @@ def test_shortlisted_pi_and_cells_match_brute_force() -> None:
             assert cells[i].destination == tuple(u.table.positions[best])
             assert cells[i].reset_heading == r.heading[best]
             assert cells[i].translation_gain == r.gain[best]
+
+
+@pytest.mark.parametrize(("x", "y"), [(-3.0, 1.5), (4.2, 4.4), (1.5, -0.3), (2.0, 2.0)])
+def test_a_user_with_every_path_due_at_once_is_sent_back_in(x: float, y: float) -> None:
+    # Outside a 3 x 3 room (or, at (2, 2), standing on the obstacle of an L-shaped one),
+    # every walk is zero long: the reset heading leads straight back to clear floor,
+    # rather than the first candidate's, whatever way that points.
+    room = PhysicalSpace(
+        [(0, 0), (3, 0), (3, 3), (0, 3)], [[(1.5, 1.5), (3, 1.5), (3, 3), (1.5, 3)]]
+    )
+    table = SkeletonTable.build(room, P)
+    user = UserState(user_id="a", table=table, x=x, y=y, heading=0.0, remaining_distance=30)
+    [decision] = MultiUserController(P).on_common_reset([user])
+    assert decision.walk_time == 0.0 and decision.reset_heading is not None
+    core = room.walkable.buffer(-P.buffer)
+    step = 0.05
+    h = decision.reset_heading
+    before = core.distance(shapely.Point(x, y))
+    after = core.distance(shapely.Point(x + step * math.cos(h), y + step * math.sin(h)))
+    assert after < before - 0.9 * step  # straight toward the nearest clear point
+    assert safe_heading(table, P.buffer, x, y) == pytest.approx(h)

@@ -35,7 +35,14 @@ def test_headings_are_lambda_even_steps() -> None:
 
 @pytest.mark.parametrize(
     "kwargs",
-    [{"k": 0}, {"delta": 0.0}, {"gain_t_max": 0.5}, {"buffer": float("nan")}, {"min_radius": -1}],
+    [
+        {"k": 0},
+        {"delta": 0.0},
+        {"gain_t_max": 0.5},
+        {"buffer": float("nan")},
+        {"buffer": 0.0},  # the rule would fire only once a user is already outside
+        {"min_radius": -1},
+    ],
 )
 def test_bad_parameters_name_themselves(kwargs: dict[str, float]) -> None:
     with pytest.raises(InvalidParamsError, match=next(iter(kwargs))):

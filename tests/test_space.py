@@ -24,6 +24,8 @@ SQUARE = [(0, 0), (4, 0), (4, 4), (0, 4)]
         (SQUARE, [[(0, 0), (4, 0), (4, 4), (0, 4)]], "cover the whole space"),
         ("not points", [], "list of \\[x, y\\] points"),
         ([(0, 0, 0), (1, 0, 0), (1, 1, 0)], [], "list of \\[x, y\\] points"),
+        ([("0", "0"), ("4", "0"), ("4", "4")], [], "given as numbers"),
+        ([(0, 0.5), (4, 0), (4, True)], [], "given as numbers"),
     ],
 )
 def test_invalid_spaces_say_what_is_wrong(

@@ -149,8 +149,7 @@ def safe_heading(table: SkeletonTable, buffer: float, x: float, y: float) -> flo
     )
     if lengths.max() > 0:
         return float(headings[int(np.argmax(lengths))])
-    cx, cy = table.space.walkable.representative_point().coords[0]
-    return math.atan2(cy - y, cx - x)  # nowhere clear (outside the room): face its middle
+    return table.space.clearance(buffer).inward_heading(x, y)  # nowhere clear: walk back in
 
 
 def on_reset_done(room: RoomState, player: Player, reset_id: int, now: float) -> list[Effect]:

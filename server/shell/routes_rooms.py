@@ -48,7 +48,7 @@ class ParamsIn(BaseModel):
     min_radius: Annotated[float, Field(ge=1.0, le=100.0)] = _DEFAULT.min_radius
     gain_t_min: Annotated[float, Field(ge=0.5, le=1.0)] = _DEFAULT.gain_t_min
     gain_t_max: Annotated[float, Field(ge=1.0, le=2.0)] = _DEFAULT.gain_t_max
-    buffer: Annotated[float, Field(ge=0.0, le=2.0)] = _DEFAULT.buffer
+    buffer: Annotated[float, Field(gt=0.0, le=2.0)] = _DEFAULT.buffer
     reach_solver: Literal["exact", "discrete"] = _DEFAULT.reach_solver
     segment_policy: Literal["longest", "skeleton"] = _DEFAULT.segment_policy
 
