@@ -33,12 +33,8 @@ import numpy as np
 from rdw_core.boundary import Clearance, ClearanceStack, KernelArrays
 from rdw_core.errors import RdwError
 from rdw_core.params import FloatArray
+from rdw_core.tolerances import AT_START, TINY_CURVATURE
 
-_TINY_CURVATURE = 1e-12
-# A hit this close to the pose (metres) is at the pose: a pose on the buffer's edge, heading
-# in, meets it at arc length 0, though rounding may put the hit a hair behind it, and its
-# angle a whole turn (or, on a straight path, an infinity) away.
-AT_START = 1e-9
 _TWO_PI = 2.0 * np.pi
 
 
@@ -152,7 +148,7 @@ class _Frame:
         hx = np.broadcast_to(qx, shape)[ok]
         hy = np.broadcast_to(qy, shape)[ok]
         ak = np.abs(kk)
-        bent = ak > _TINY_CURVATURE
+        bent = ak > TINY_CURVATURE
         phi = np.mod(np.arctan2(ak * hx, 1.0 - kk * hy), _TWO_PI)
         length = np.where(bent, phi / np.where(bent, ak, 1.0), np.where(hx >= 0.0, hx, np.inf))
         at_start = (np.abs(hx) <= AT_START) & (np.abs(hy) <= AT_START)
@@ -212,7 +208,7 @@ def _turn_backs(f: _Frame, e: _LocalEdges) -> FloatArray:
     """Turning back toward an edge while inside its band."""
     k = f.k
     abs_k = np.abs(k)
-    curved = abs_k > _TINY_CURVATURE
+    curved = abs_k > TINY_CURVATURE
     inv = np.where(curved, 1.0 / np.where(curved, abs_k, 1.0), 0.0)
     px_ = inv * e.nx
     py_ = np.where(k >= 0.0, inv, -inv) + inv * e.ny

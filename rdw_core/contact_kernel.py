@@ -21,10 +21,9 @@ from typing import Any
 import numba
 import numpy as np
 
-from rdw_core.contact import AT_START
 from rdw_core.params import FloatArray
+from rdw_core.tolerances import AT_START, TINY_CURVATURE
 
-_TINY_CURVATURE = 1e-12
 _TWO_PI = 2.0 * math.pi
 
 
@@ -46,7 +45,7 @@ def _arc_length(k: float, qx: float, qy: float) -> float:
     if abs(qx) <= AT_START and abs(qy) <= AT_START:
         return 0.0  # the pose itself, a rounding's width behind: not a whole turn later
     ak = abs(k)
-    if ak > _TINY_CURVATURE:
+    if ak > TINY_CURVATURE:
         phi = math.atan2(ak * qx, 1.0 - k * qy) % _TWO_PI
         return phi / ak
     return qx if qx >= 0.0 else math.inf
@@ -89,7 +88,7 @@ def contact_lengths(
         px = x[i]
         py = y[i]
         abs_k = abs(k)
-        curved = abs_k > _TINY_CURVATURE
+        curved = abs_k > TINY_CURVATURE
         inv = 1.0 / abs_k if curved else 0.0
         side = inv if k >= 0.0 else -inv
         best = math.inf
