@@ -99,6 +99,17 @@ def nodes(redis_url: str, tmp_path: Path) -> Iterator[tuple[Node, Node]]:
         a.stop()
         raise
     try:
+        # Both in the directory before the test begins: on a loaded machine a process's
+        # port can open a moment before the other sees its entry (and a process that died
+        # at start, its port taken between free_port and its bind, is named here).
+        deadline = time.monotonic() + 10
+        while True:
+            for node in (a, b):
+                assert node.proc.poll() is None, f"{node.url}: exited {node.proc.returncode}"
+            listed = {n["node_id"] for n in a.get("/v1/cluster")[1].get("nodes", [])}
+            if listed == {"node-a", "node-b"} or time.monotonic() > deadline:
+                break
+            time.sleep(0.1)
         yield a, b
     finally:
         b.stop()
