@@ -22,7 +22,12 @@ import numba
 import numpy as np
 
 from rdw_core.params import FloatArray
-from rdw_core.tolerances import AT_START, TINY_CURVATURE
+
+# rdw_core/tolerances.py's values, written here again (a test holds the two equal): numba
+# compiles constants into the kernel and keys its disk cache on this file alone, so an
+# edit there would otherwise leave the cached kernel on the old values.
+TINY_CURVATURE = 1e-12
+AT_START = 1e-9
 
 _TWO_PI = 2.0 * math.pi
 

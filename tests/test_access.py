@@ -4,6 +4,8 @@ a service that will not serve the network open unless told to."""
 from __future__ import annotations
 
 import asyncio
+import json
+from http.client import HTTPConnection
 from pathlib import Path
 
 import pytest
@@ -176,3 +178,23 @@ def test_every_http_error_is_a_problem_document_with_a_code(tmp_path: Path) -> N
                 assert problem["code"] == code and problem["status"] == status
                 assert problem["title"] and isinstance(problem["detail"], str)
                 assert problem["type"].endswith(code)
+
+
+def test_a_body_over_the_limit_is_a_problem_a_browser_of_an_allowed_origin_can_read(
+    tmp_path: Path,
+) -> None:
+    with live_server(tmp_path, cors_origins=("https://game.example",)) as server:
+        conn = HTTPConnection("127.0.0.1", server.port, timeout=5)
+        try:
+            conn.putrequest("POST", "/v1/spaces")
+            conn.putheader("Content-Type", "application/json")
+            conn.putheader("Origin", "https://game.example")
+            conn.putheader("Content-Length", str(60_000_000))  # announced, never sent
+            conn.endheaders()
+            resp = conn.getresponse()
+            body = json.loads(resp.read())
+        finally:
+            conn.close()
+    assert resp.status == 413 and body["code"] == "body_too_large"
+    assert resp.getheader("content-type") == "application/problem+json"
+    assert resp.getheader("access-control-allow-origin") == "https://game.example"

@@ -107,8 +107,9 @@ def nodes(redis_url: str, tmp_path: Path) -> Iterator[tuple[Node, Node]]:
             for node in (a, b):
                 assert node.proc.poll() is None, f"{node.url}: exited {node.proc.returncode}"
             listed = {n["node_id"] for n in a.get("/v1/cluster")[1].get("nodes", [])}
-            if listed == {"node-a", "node-b"} or time.monotonic() > deadline:
+            if listed == {"node-a", "node-b"}:
                 break
+            assert time.monotonic() < deadline, f"only {listed} in the directory after 10 s"
             time.sleep(0.1)
         yield a, b
     finally:

@@ -149,3 +149,11 @@ def test_rooms_never_seen_agree_with_the_reference(seed: int) -> None:
     cl = space.clearance(P.buffer)
     args = (poses[:, 0:1], poses[:, 1:2], poses[:, 2:3], P.curvatures[None, :])
     agree(contact_distance(cl, *args), contact_distance_reference(cl, *args))
+
+
+def test_the_kernel_compiles_in_the_path_models_own_tolerances() -> None:
+    # Written in the kernel's file too, since numba's cache is keyed on that file alone.
+    from rdw_core import contact_kernel, tolerances
+
+    assert contact_kernel.AT_START == tolerances.AT_START
+    assert contact_kernel.TINY_CURVATURE == tolerances.TINY_CURVATURE

@@ -100,6 +100,12 @@ def test_layouts_are_refused_cheapest_check_first(tmp_path: Path) -> None:
         # The body limit's answer is a problem like every other error, naming the limit.
         problem = json.loads(body)
         assert problem["code"] == "body_too_large" and "1000000 bytes" in problem["detail"]
+        # Coordinates are numbers, not what converts to one.
+        for point in (["4", "0"], [4, True]):
+            status, body = http(
+                "POST", f"{base}/v1/spaces", {"boundary": [[0, 0], point, [4, 4], [0, 4]]}
+            )
+            assert status == 422 and "boundary" in body["detail"], body
         status, body = http("POST", f"{base}/v1/spaces", {"boundary": square, "name": "n" * 300})
         assert status == 422 and "name" in body["detail"]
         xr = {"bounds_geometry": [{"x": 0, "z": 0}, {"x": 1, "z": 0}, {"x": 1, "z": 1}]}

@@ -356,6 +356,21 @@ def test_frames_of_the_wrong_type_are_refused_not_converted(
     assert refused.value.code.value == code and named in refused.value.message
 
 
+@pytest.mark.parametrize(
+    "frame",
+    [
+        '{"type": "event", "name": "x", "data": [NaN]}',
+        '{"type": "set_props", "props": {"x": Infinity}}',
+        '{"type": "event", "name": "x", "data": 1e400}',
+    ],
+)
+def test_nan_and_the_infinities_are_not_json_even_inside_relayed_data(frame: str) -> None:
+    # Relayed, they would reach the others as null, which in props means "removed".
+    with pytest.raises(ProtocolError) as refused:
+        parse_client_message(frame)
+    assert refused.value.code.value == "bad_json"
+
+
 def test_whole_numbers_and_arrays_still_fill_numbers_and_tuples() -> None:
     pose = parse_client_message(
         '{"type": "pose", "seq": 3, "physical": {"x": 1, "y": 2, "heading": 0},'
@@ -364,6 +379,11 @@ def test_whole_numbers_and_arrays_still_fill_numbers_and_tuples() -> None:
     )
     assert isinstance(pose, Pose) and pose.physical.x == 1.0 and pose.head is not None
     assert pose.head.position == (0.0, 1.7, 0.0)
+    # 3.0 is the integer 3, as JSON Schema counts it; 3.5 is not.
+    counted = parse_client_message('{"type": "reset_done", "reset_id": 3.0}')
+    assert isinstance(counted, ResetDone) and counted.reset_id == 3
+    with pytest.raises(ProtocolError):
+        parse_client_message('{"type": "reset_done", "reset_id": 3.5}')
 
 
 def test_property_changes_share_the_event_budget_and_a_no_op_reaches_only_its_sender() -> None:
@@ -378,6 +398,10 @@ def test_property_changes_share_the_event_budget_and_a_no_op_reaches_only_its_se
     h.run(h.room.handle("a", SetProps(type="set_props", props={"gone": None}), h.now))
     assert h.last("a", "props")["version"] == 1
     assert len([m for m in h.inbox["b"] if m["type"] == "props"]) == seen_by_b
+    # Compared as JSON: true is not 1, though Python says they are equal.
+    h.run(h.room.handle("a", SetProps(type="set_props", props={"n": 1}), h.now))
+    h.run(h.room.handle("a", SetProps(type="set_props", props={"n": True}), h.now))
+    assert h.last("b", "props")["values"]["n"] is True and h.last("b", "props")["version"] == 3
     # A flood of tiny changes, each of which re-sends all the properties to everyone, runs
     # out of the budget events have (bursts of twice the rate) at the same instant.
     burst = int(2 * h.room.state.config.event_rate)

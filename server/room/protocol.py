@@ -14,6 +14,7 @@ import orjson
 from pydantic import (
     AfterValidator,
     BaseModel,
+    BeforeValidator,
     ConfigDict,
     Field,
     TypeAdapter,
@@ -50,13 +51,24 @@ _ANGLE = Annotated[
 _TIME = Annotated[float, Field(ge=-1e12, le=1e12)]
 
 
+def _whole(value: Any) -> Any:
+    """``5.0`` is the integer 5, as JSON Schema counts it (some JSON writers put a point on
+    every number); ``5.5``, ``"5"`` and ``true`` still fail the strict check that follows."""
+    if isinstance(value, float) and value.is_integer():
+        return int(value)
+    return value
+
+
+_COUNT = Annotated[int, Field(ge=0, le=2**53), BeforeValidator(_whole)]
+
+
 class _Msg(BaseModel):
     model_config = ConfigDict(extra="ignore", frozen=True, allow_inf_nan=False)
 
 
 class Hello(_Msg):
     type: Literal["hello"]
-    protocol: int
+    protocol: Annotated[int, BeforeValidator(_whole)]
     seat_token: Annotated[str, Field(max_length=512)] | None = None
     reconnect_token: Annotated[str, Field(max_length=512)] | None = None
 
@@ -84,7 +96,7 @@ class Hand(Head):
 
 class Pose(_Msg):
     type: Literal["pose"]
-    seq: Annotated[int, Field(ge=0, le=2**53)]
+    seq: _COUNT
     t: _TIME | None = None  # the client's clock, for its own records; the server uses its own
     physical: Pose2D
     virtual: Pose2D
@@ -101,7 +113,7 @@ class Target(_Msg):
 
 class ResetDone(_Msg):
     type: Literal["reset_done"]
-    reset_id: Annotated[int, Field(ge=0, le=2**53)]
+    reset_id: _COUNT
 
 
 class Ping(_Msg):
@@ -143,7 +155,7 @@ class SetProps(_Msg):
 
     type: Literal["set_props"]
     props: Annotated[dict[_NAME, Any], Field(min_length=1, max_length=64)]
-    expect: Annotated[int, Field(ge=0, le=2**53)] | None = None
+    expect: _COUNT | None = None
 
     @field_validator("props")
     @classmethod
@@ -202,18 +214,19 @@ def parse_client_message(raw: str | bytes) -> ClientMessage:
     """Parse one frame; raises :class:`ProtocolError` naming what is wrong."""
     if isinstance(raw, bytes):
         raise ProtocolError(ErrorCode.BINARY_FRAME, "frames are JSON text, not binary")
-    # Strict: a number sent as a string, or a boolean for a number, is the wrong type, not
-    # something to convert (JSON's arrays still fill the tuples: strict JSON mode allows it).
-    # A good frame is parsed and checked in one call; a bad one is taken apart below to
-    # name what is wrong.
-    try:
-        return CLIENT_MESSAGE.validate_json(raw, strict=True)
-    except ValidationError as exc:
-        invalid = exc
+    # orjson first: it refuses NaN and the infinities, which are not JSON (pydantic's own
+    # parser takes them, and inside event data or props they would then be relayed as
+    # null). Then strict validation: a number sent as a string, or a boolean for a number,
+    # is the wrong type, not something to convert (JSON's arrays still fill the tuples:
+    # strict JSON mode allows it).
     try:
         data = orjson.loads(raw)
     except orjson.JSONDecodeError as exc:
         raise ProtocolError(ErrorCode.BAD_JSON, f"not valid JSON: {exc}") from None
+    try:
+        return CLIENT_MESSAGE.validate_json(raw, strict=True)
+    except ValidationError as exc:
+        invalid = exc
     if not isinstance(data, dict):
         raise ProtocolError(ErrorCode.INVALID_MESSAGE, "a message must be a JSON object")
     kind = data.get("type")

@@ -155,9 +155,11 @@ def on_set_props(room: RoomState, player: Player, change: SetProps, now: float) 
     _spend_relay_token(room, player, now, "the property change")
     values = {**room.props, **change.props}
     values = {k: v for k, v in values.items() if v is not None}
-    if values == room.props:
+    encoded = orjson.dumps(values, option=orjson.OPT_SORT_KEYS)
+    # Compared as JSON, not as Python values, where true == 1 == 1.0.
+    if encoded == orjson.dumps(room.props, option=orjson.OPT_SORT_KEYS):
         return [Send((pid,), current)]
-    size = len(orjson.dumps(values))
+    size = len(encoded)
     if size > MAX_PROPS:
         raise ProtocolError(
             ErrorCode.PROPS_TOO_LARGE,

@@ -44,6 +44,13 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     )
     app.state.service = service
     app.state.api_keys = api_keys
+    # The body limit: refused on the announced length, or as a streamed body passes it
+    # (Starlette's own middleware, as FastAPI's max_body_size adds it, but where the next
+    # one, outside it, can turn its plain-text 413 into a problem).
+    app.add_middleware(RequestBodyLimitMiddleware, max_body_size=settings.max_body)
+    app.add_middleware(problems.PlainTooLargeAsProblem, max_body=settings.max_body)
+    # Outside the body limit, so that its 413 carries the CORS headers a browser needs to
+    # read it, like every other answer.
     if settings.cors_origins:
         app.add_middleware(
             CORSMiddleware,
@@ -51,11 +58,6 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             allow_methods=["*"],
             allow_headers=["*"],
         )
-    # The body limit: refused on the announced length, or as a streamed body passes it
-    # (Starlette's own middleware, as FastAPI's max_body_size adds it, but where the next
-    # one, outside it, can turn its plain-text 413 into a problem).
-    app.add_middleware(RequestBodyLimitMiddleware, max_body_size=settings.max_body)
-    app.add_middleware(problems.PlainTooLargeAsProblem, max_body=settings.max_body)
     app.add_exception_handler(RequestValidationError, problems.invalid_request)
     app.add_exception_handler(StarletteHTTPException, problems.http_error)
     if not api_keys and not settings.insecure:

@@ -84,9 +84,9 @@ async def invalid_request(_: Request, exc: Exception) -> JSONResponse:
 
 
 class PlainTooLargeAsProblem:
-    """The body limit (Starlette's, behind FastAPI's ``max_body_size``) answers 413 itself,
-    in plain text, outside the exception handlers: rewritten here as the same problem
-    every other error is, naming the limit."""
+    """Starlette's body limit middleware answers 413 itself, in plain text, outside the
+    exception handlers: rewritten here (the middleware just outside it) as the same
+    problem every other error is, naming the limit."""
 
     def __init__(self, app: ASGIApp, max_body: int) -> None:
         self.app = app

@@ -15,7 +15,7 @@ import time
 from typing import Annotated, Literal
 
 from fastapi import APIRouter, HTTPException, Response
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Field, Strict, model_validator
 
 from rdw_core.errors import RdwError
 from rdw_core.params import ControllerParams
@@ -28,15 +28,17 @@ from server.shell.service import BuildRefusedError
 
 router = APIRouter(prefix="/v1/spaces")
 
-Point = tuple[float, float]
+# A number, not something that converts to one: "4" and true are refused, 4 is 4.0.
+Coordinate = Annotated[float, Strict()]
+Point = tuple[Coordinate, Coordinate]
 
 
 class FloorPoint(BaseModel):
     """A WebXR ``boundsGeometry`` point: the floor's x and z."""
 
     model_config = ConfigDict(allow_inf_nan=False)
-    x: float
-    z: float
+    x: Coordinate
+    z: Coordinate
 
 
 class LayoutIn(BaseModel):
