@@ -100,6 +100,11 @@ def test_layouts_are_refused_cheapest_check_first(tmp_path: Path) -> None:
         # The body limit's answer is a problem like every other error, naming the limit.
         problem = json.loads(body)
         assert problem["code"] == "body_too_large" and "1000000 bytes" in problem["detail"]
+        # A body nested past what the JSON parser recurses into is named as such.
+        deep = '{"boundary": ' + "[" * 5000 + "]" * 5000 + "}"
+        status, body = raw_post(server.port, "/v1/spaces", deep.encode())
+        assert status == 400 and "could not be read as JSON" in body["detail"], body
+        assert "recursion" in body["detail"]
         # Coordinates are numbers, not what converts to one.
         for point in (["4", "0"], [4, True]):
             status, body = http(
@@ -146,6 +151,17 @@ def announce_body(port: int, path: str, length: int) -> tuple[int, Any]:
         conn.endheaders()
         resp = conn.getresponse()
         return resp.status, resp.read().decode()
+    finally:
+        conn.close()
+
+
+def raw_post(port: int, path: str, data: bytes) -> tuple[int, Any]:
+    """POST ``data`` as it is, as JSON (no client-side encoding to refuse it first)."""
+    conn = HTTPConnection("127.0.0.1", port, timeout=5)
+    try:
+        conn.request("POST", path, data, {"Content-Type": "application/json"})
+        resp = conn.getresponse()
+        return resp.status, json.loads(resp.read())
     finally:
         conn.close()
 

@@ -62,7 +62,12 @@ async def http_error(_: Request, exc: Exception) -> JSONResponse:
     if type(exc).__module__ == "starlette.middleware.body_limit":
         raise exc  # the body limit's own signal: its middleware answers (413), not us
     code = exc.code if isinstance(exc, ApiError) else None
-    response = problem(exc.status_code, str(exc.detail), code)
+    detail = str(exc.detail)
+    if exc.status_code == 400 and isinstance(exc.__cause__, RecursionError | ValueError):
+        # FastAPI's "There was an error parsing the body" names nothing; its cause does
+        # (JSON nested past what the parser recurses into, or a body that is not UTF-8).
+        detail = f"the body could not be read as JSON: {exc.__cause__}"
+    response = problem(exc.status_code, detail, code)
     for name, value in (exc.headers or {}).items():
         response.headers[name] = value
     return response
