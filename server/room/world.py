@@ -149,16 +149,15 @@ def on_set_props(room: RoomState, player: Player, change: SetProps, now: float) 
     """Compare-and-set: refused (with the current properties) when ``expect`` is stale. A
     change that changes nothing is answered to its sender alone, at the same version."""
     pid = player.player_id
-    current = Props(version=room.props_version, values=dict(room.props), changed={}, by=None)
     if change.expect is not None and change.expect != room.props_version:
-        return [Send((pid,), _conflict(room, change.expect)), Send((pid,), current)]
+        return [Send((pid,), _conflict(room, change.expect)), Send((pid,), _current(room))]
     _spend_relay_token(room, player, now, "the property change")
     values = {**room.props, **change.props}
     values = {k: v for k, v in values.items() if v is not None}
     encoded = orjson.dumps(values, option=orjson.OPT_SORT_KEYS)
     # Compared as JSON, not as Python values, where true == 1 == 1.0.
     if encoded == orjson.dumps(room.props, option=orjson.OPT_SORT_KEYS):
-        return [Send((pid,), current)]
+        return [Send((pid,), _current(room))]
     size = len(encoded)
     if size > MAX_PROPS:
         raise ProtocolError(
@@ -170,6 +169,11 @@ def on_set_props(room: RoomState, player: Player, change: SetProps, now: float) 
     message = Props(version=room.props_version, values=values, changed=change.props, by=pid)
     logged: dict[str, Any] = {"version": room.props_version, "changed": change.props}
     return [Send(tuple(room.players), message), Log("props", pid, logged)]
+
+
+def _current(room: RoomState) -> Props:
+    """The properties as they stand, for the writer alone (``by`` null)."""
+    return Props(version=room.props_version, values=dict(room.props), changed={}, by=None)
 
 
 def _conflict(room: RoomState, expected: int) -> Error:
