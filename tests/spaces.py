@@ -2,9 +2,22 @@
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
+from rdw_core.params import ControllerParams
+from rdw_core.skeleton import SkeletonTable
 from rdw_core.space import PhysicalSpace
+
+
+@functools.cache
+def rectangle_table(width: float, depth: float, name: str = "") -> SkeletonTable:
+    """The skeleton table of a ``width`` x ``depth`` m room at the default parameters,
+    built once per process on first use: a table built at import would be built by every
+    pytest worker while collecting, for tests that most of them never run."""
+    room = PhysicalSpace.rectangle(width, depth, name=name or f"{width} x {depth} m")
+    return SkeletonTable.build(room, ControllerParams())
 
 
 def square(side: float = 5.0) -> PhysicalSpace:

@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from playwright.sync_api import Browser, Page, sync_playwright
+from playwright.sync_api import Browser, Page, ViewportSize, sync_playwright
 
 from clients.sim_client.bot import Bot
 from tests.live_server import LiveServer, live_server
@@ -35,6 +35,7 @@ FLAGS = [
     "--disable-sync",
 ]
 SHOTS = os.environ.get("FAIRWALK_SCREENSHOTS")
+VIEWPORT: ViewportSize = {"width": 640, "height": 480}
 
 
 @pytest.fixture(scope="module")
@@ -53,7 +54,7 @@ def server(tmp_path: Path) -> Iterator[LiveServer]:
 
 
 def open_page(browser: Browser, url: str) -> tuple[Page, list[str]]:
-    page = browser.new_page(viewport={"width": 1280, "height": 900})
+    page = browser.new_page(viewport=VIEWPORT)
     errors: list[str] = []
     page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
     page.on("pageerror", lambda e: errors.append(str(e)))
@@ -302,7 +303,7 @@ def test_the_webxr_path_with_an_emulated_headset(browser: Browser, server: LiveS
     assert IWER.exists(), "clients/web/node_modules is missing: `make test` runs npm ci there"
     base = server.http
     room = http("POST", f"{base}/v1/rooms", {"max_players": 1})[1]["id"]
-    page = browser.new_page(viewport={"width": 1280, "height": 900})
+    page = browser.new_page(viewport=VIEWPORT)
     errors: list[str] = []
     page.on("pageerror", lambda e: errors.append(str(e)))
     page.add_init_script(path=str(IWER))

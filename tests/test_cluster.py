@@ -78,8 +78,11 @@ class Node:
         }
         cmd = [sys.executable, "-m", "fairwalk", "serve", "--port", str(self.port),
                "--data-dir", str(data), "--log-level", "warning"]  # fmt: skip
+        self.name = name
         self.proc = subprocess.Popen(cmd, cwd=ROOT, env=env)
-        wait_for_port(self.port, self.proc, f"node {name}")
+
+    def wait_ready(self) -> None:
+        wait_for_port(self.port, self.proc, f"node {self.name}")
 
     def get(self, path: str) -> tuple[int, Any]:
         return request("GET", self.url + path)
@@ -92,13 +95,12 @@ class Node:
 
 @pytest.fixture
 def nodes(redis_url: str, tmp_path: Path) -> Iterator[tuple[Node, Node]]:
+    # Both start at once: each spends a second or two importing before it listens.
     a = Node(redis_url, tmp_path / "a", "node-a")
+    b = Node(redis_url, tmp_path / "b", "node-b")
     try:
-        b = Node(redis_url, tmp_path / "b", "node-b")
-    except Exception:
-        a.stop()
-        raise
-    try:
+        a.wait_ready()
+        b.wait_ready()
         # Both in the directory before the test begins: on a loaded machine a process's
         # port can open a moment before the other sees its entry (and a process that died
         # at start, its port taken between free_port and its bind, is named here).

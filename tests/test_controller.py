@@ -16,11 +16,21 @@ from rdw_core.space import PhysicalSpace
 from rdw_core.timespan import max_walk_time
 from server.room.resets import safe_heading
 from tests.reference import path_points
+from tests.spaces import rectangle_table
 
 P = ControllerParams()
-SMALL = SkeletonTable.build(PhysicalSpace.rectangle(2.5, 5, name="small"), P)
-LARGE = SkeletonTable.build(PhysicalSpace.rectangle(12, 12, name="large"), P)
-TINY = SkeletonTable.build(PhysicalSpace.rectangle(1.0, 1.0, name="tiny"), P)
+
+
+def small_table() -> SkeletonTable:
+    return rectangle_table(2.5, 5, "small")
+
+
+def large_table() -> SkeletonTable:
+    return rectangle_table(12, 12, "large")
+
+
+def tiny_table() -> SkeletonTable:
+    return rectangle_table(1.0, 1.0, "tiny")
 
 
 def _pi(table: SkeletonTable, x: float, y: float, speed: float = 1.0) -> float:
@@ -30,11 +40,13 @@ def _pi(table: SkeletonTable, x: float, y: float, speed: float = 1.0) -> float:
 
 def test_bottleneck_in_the_small_room_and_escape_in_the_large_one() -> None:
     small = UserState(
-        user_id="s", table=SMALL, x=0.45, y=2.5, heading=math.pi, remaining_distance=40
+        user_id="s", table=small_table(), x=0.45, y=2.5, heading=math.pi, remaining_distance=40
     )
-    large = UserState(user_id="l", table=LARGE, x=6.1, y=2.0, heading=0.0, remaining_distance=40)
+    large = UserState(
+        user_id="l", table=large_table(), x=6.1, y=2.0, heading=0.0, remaining_distance=40
+    )
     d_small, d_large = MultiUserController(P).on_common_reset([small, large])
-    t_star = _pi(SMALL, 0.45, 2.5)
+    t_star = _pi(small_table(), 0.45, 2.5)
     assert d_small.role is Role.BOTTLENECK
     assert d_small.walk_time == pytest.approx(t_star)
     assert d_small.translation_gain == P.gain_t_max
@@ -42,37 +54,46 @@ def test_bottleneck_in_the_small_room_and_escape_in_the_large_one() -> None:
     assert d_large.role is Role.ESCAPE
     assert d_large.walk_time == pytest.approx(t_star)
     # The destination is the most escapable cell the large-room user can reach in t*.
-    r = reachable(LARGE.space, (6.1, 2.0), t_star, 1.0, P, LARGE.positions)
-    best = np.argmax(np.where(r.reachable, LARGE.escapability, -np.inf))
-    assert d_large.destination == pytest.approx(tuple(LARGE.positions[best]))
+    r = reachable(large_table().space, (6.1, 2.0), t_star, 1.0, P, large_table().positions)
+    best = np.argmax(np.where(r.reachable, large_table().escapability, -np.inf))
+    assert d_large.destination == pytest.approx(tuple(large_table().positions[best]))
     # And the plan takes them there.
     assert d_large.reset_heading is not None
     s = t_star / d_large.translation_gain
     ex, ey = path_points(6.1, 2.0, d_large.reset_heading, d_large.curvature, np.array([s]))
-    assert math.hypot(ex[0] - LARGE.positions[best, 0], ey[0] - LARGE.positions[best, 1]) < 0.01
+    assert (
+        math.hypot(
+            ex[0] - large_table().positions[best, 0], ey[0] - large_table().positions[best, 1]
+        )
+        < 0.01
+    )
 
 
 def test_only_safe_users_go_to_their_safest_reachable_cell() -> None:
     users = [
-        UserState(user_id="a", table=LARGE, x=3.0, y=3.0, heading=0.0, remaining_distance=3.0),
-        UserState(user_id="b", table=LARGE, x=9.0, y=6.0, heading=1.0, remaining_distance=2.0),
+        UserState(
+            user_id="a", table=large_table(), x=3.0, y=3.0, heading=0.0, remaining_distance=3.0
+        ),
+        UserState(
+            user_id="b", table=large_table(), x=9.0, y=6.0, heading=1.0, remaining_distance=2.0
+        ),
     ]
     decisions = MultiUserController(P).on_common_reset(users)
     for u, d in zip(users, decisions, strict=True):
         assert d.role is Role.SAFETY
         assert math.isinf(d.bottleneck_time)
         assert d.walk_time == pytest.approx(u.remaining_distance / u.speed)
-        r = reachable(LARGE.space, (u.x, u.y), d.walk_time, 1.0, P, LARGE.positions)
-        best = np.argmax(np.where(r.reachable, LARGE.safety, -np.inf))
-        assert d.destination == pytest.approx(tuple(LARGE.positions[best]))
+        r = reachable(large_table().space, (u.x, u.y), d.walk_time, 1.0, P, large_table().positions)
+        best = np.argmax(np.where(r.reachable, large_table().safety, -np.inf))
+        assert d.destination == pytest.approx(tuple(large_table().positions[best]))
 
 
 def test_safe_user_with_less_time_than_the_bottleneck_aims_for_safety() -> None:
     small = UserState(
-        user_id="s", table=SMALL, x=0.45, y=2.5, heading=math.pi, remaining_distance=40
+        user_id="s", table=small_table(), x=0.45, y=2.5, heading=math.pi, remaining_distance=40
     )
     near_target = UserState(
-        user_id="n", table=LARGE, x=6.0, y=6.0, heading=0.0, remaining_distance=1.5
+        user_id="n", table=large_table(), x=6.0, y=6.0, heading=0.0, remaining_distance=1.5
     )
     _, d = MultiUserController(P).on_common_reset([small, near_target])
     assert d.role is Role.SAFETY and d.walk_time == pytest.approx(1.5)
@@ -81,21 +102,25 @@ def test_safe_user_with_less_time_than_the_bottleneck_aims_for_safety() -> None:
 def test_fallback_to_the_longest_path_when_no_cell_is_reachable() -> None:
     # The tiny room's user bottlenecks within a fraction of a second: nobody can reach a
     # skeleton cell that fast, so the other user walks their own longest path.
-    tiny = UserState(user_id="t", table=TINY, x=0.5, y=0.5, heading=0.0, remaining_distance=30)
-    other = UserState(user_id="o", table=LARGE, x=6.25, y=6.25, heading=0.0, remaining_distance=30)
+    tiny = UserState(
+        user_id="t", table=tiny_table(), x=0.5, y=0.5, heading=0.0, remaining_distance=30
+    )
+    other = UserState(
+        user_id="o", table=large_table(), x=6.25, y=6.25, heading=0.0, remaining_distance=30
+    )
     d_tiny, d_other = MultiUserController(P).on_common_reset([tiny, other])
     assert d_tiny.role is Role.BOTTLENECK
     assert d_tiny.walk_time < 0.5
     assert d_other.role is Role.LONGEST
     assert d_other.destination is None
-    assert d_other.walk_time == pytest.approx(_pi(LARGE, 6.25, 6.25))
+    assert d_other.walk_time == pytest.approx(_pi(large_table(), 6.25, 6.25))
 
 
 def test_decisions_are_deterministic_and_follow_input_order() -> None:
     rng = np.random.default_rng(5)
     users = []
     for i in range(6):
-        table = SMALL if i % 2 else LARGE
+        table = small_table() if i % 2 else large_table()
         x, y = table.positions[rng.integers(len(table))]
         users.append(
             UserState(
@@ -117,9 +142,11 @@ def test_decisions_are_deterministic_and_follow_input_order() -> None:
 
 
 def test_segment_start_takes_the_longest_candidate() -> None:
-    u = UserState(user_id="a", table=LARGE, x=2.0, y=6.0, heading=0.3, remaining_distance=5.0)
+    u = UserState(
+        user_id="a", table=large_table(), x=2.0, y=6.0, heading=0.3, remaining_distance=5.0
+    )
     d = MultiUserController(P).on_segment_start(u)
-    t, best = max_walk_time(LARGE.space, np.array([[2.0, 6.0, 0.3]]), 1.0, P)
+    t, best = max_walk_time(large_table().space, np.array([[2.0, 6.0, 0.3]]), 1.0, P)
     assert d.role is Role.LONGEST and d.reset_heading is None
     assert d.curvature == P.curvatures[best[0]]
     assert d.walk_time == pytest.approx(t[0])
@@ -127,7 +154,9 @@ def test_segment_start_takes_the_longest_candidate() -> None:
 
 def test_segment_start_skeleton_variant_lands_on_its_destination() -> None:
     params = ControllerParams(segment_policy="skeleton")
-    u = UserState(user_id="a", table=LARGE, x=2.0, y=6.0, heading=0.3, remaining_distance=4.0)
+    u = UserState(
+        user_id="a", table=large_table(), x=2.0, y=6.0, heading=0.3, remaining_distance=4.0
+    )
     d = MultiUserController(params).on_segment_start(u)
     assert d.role is Role.SAFETY and d.destination is not None
     assert params.gain_t_min <= d.translation_gain <= params.gain_t_max
@@ -164,7 +193,7 @@ def test_shortlisted_pi_and_cells_match_brute_force() -> None:
     from rdw_core.contact import contact_distance
     from tests.spaces import holed, irregular
 
-    tables = [SkeletonTable.build(s, P) for s in (holed(), irregular())] + [SMALL]
+    tables = [SkeletonTable.build(s, P) for s in (holed(), irregular())] + [small_table()]
     controller = MultiUserController(P)
     rng = np.random.default_rng(8)
     for _ in range(40):

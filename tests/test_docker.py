@@ -3,6 +3,7 @@ docker/Dockerfile copies, imported from nowhere else, answers /healthz and its p
 
 from __future__ import annotations
 
+import fnmatch
 import os
 import shutil
 import socket
@@ -11,9 +12,52 @@ import sys
 import time
 import urllib.request
 import zipfile
-from pathlib import Path
+from pathlib import Path, PurePosixPath
 
 ROOT = Path(__file__).resolve().parent.parent
+
+
+def ignored_patterns() -> list[str]:
+    """.dockerignore's patterns, as the engine reads them (comments and blanks aside)."""
+    lines = (ROOT / ".dockerignore").read_text().splitlines()
+    return [line.strip() for line in lines if line.strip() and not line.startswith("#")]
+
+
+def is_ignored(rel: str, patterns: list[str]) -> bool:
+    """Whether the engine leaves ``rel`` out of the build context: a pattern matches the
+    path or a folder above it, and ``**/`` matches any depth."""
+    parts = PurePosixPath(rel).parts
+    prefixes = ["/".join(parts[: i + 1]) for i in range(len(parts))]
+    for pattern in patterns:
+        bare = pattern.removeprefix("**/")
+        for prefix in prefixes:
+            if fnmatch.fnmatchcase(prefix, pattern) or (
+                bare != pattern and fnmatch.fnmatchcase(PurePosixPath(prefix).name, bare)
+            ):
+                return True
+    return False
+
+
+def copy_context(dest: Path) -> None:
+    """The files the Dockerfile's COPY lines take from the build context."""
+    patterns = ignored_patterns()
+    for rel in copied_paths():
+        src = ROOT / rel
+        files = [src] if src.is_file() else sorted(p for p in src.rglob("*") if p.is_file())
+        for path in files:
+            inner = path.relative_to(ROOT).as_posix()
+            if not is_ignored(inner, patterns):
+                (dest / inner).parent.mkdir(parents=True, exist_ok=True)
+                shutil.copy(path, dest / inner)
+
+
+def test_the_context_leaves_out_what_the_image_does_not_need() -> None:
+    patterns = ignored_patterns()
+    # IWER and the other npm packages are for the browser tests, not the service.
+    assert is_ignored("clients/web/node_modules/iwer/package.json", patterns)
+    assert is_ignored("server/__pycache__/app.cpython-311.pyc", patterns)
+    assert not is_ignored("clients/web/package.json", patterns)
+    assert not is_ignored("server/static/play.js", patterns)
 
 
 def copied_paths() -> list[str]:
@@ -26,19 +70,15 @@ def copied_paths() -> list[str]:
 
 def test_the_image_file_set_builds_and_serves(tmp_path: Path) -> None:
     context = tmp_path / "context"
-    for rel in copied_paths():
-        src = ROOT / rel
-        if src.is_dir():
-            shutil.copytree(src, context / rel, ignore=shutil.ignore_patterns("__pycache__"))
-        else:
-            context.mkdir(exist_ok=True)
-            shutil.copy(src, context / rel)
+    copy_context(context)
     assert (context / "experiments").is_dir()  # `fairwalk` imports it
     wheels = tmp_path / "wheels"
+    # The build the image's `pip install` runs: the pyproject's backend, called as pip calls
+    # it (PEP 517's build_wheel), in the context alone.
+    build = "import setuptools.build_meta as b, sys; b.build_wheel(sys.argv[1])"
     subprocess.run(
-        [sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q",
-         "-w", str(wheels), str(context)],
-        check=True, timeout=120,
+        [sys.executable, "-c", build, str(wheels)], cwd=context, check=True, timeout=120,
+        capture_output=True,
     )  # fmt: skip
     site = tmp_path / "site"
     [wheel] = wheels.glob("*.whl")

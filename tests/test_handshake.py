@@ -7,22 +7,18 @@ from itertools import count
 
 import pytest
 
-from rdw_core.params import ControllerParams
-from rdw_core.skeleton import SkeletonTable
-from rdw_core.space import PhysicalSpace
 from server.errors import CloseCode, ErrorCode, ProtocolError
 from server.room.handshake import close_code, open_session
 from server.room.room import Room
 from server.room.tokens import SeatSigner
-
-TABLE = SkeletonTable.build(PhysicalSpace.rectangle(3, 3), ControllerParams())
+from tests.spaces import rectangle_table
 
 
 def _setup() -> tuple[Room, SeatSigner, str]:
     n = count()
     room = Room("rm_a", tokens=lambda: f"reconnect-{next(n)}")
     signer = SeatSigner(b"k" * 32, lambda: f"nonce-{next(n)}")
-    room.reserve_seat("pl_1", "ana", "sp", TABLE, now=100.0)
+    room.reserve_seat("pl_1", "ana", "sp", rectangle_table(3, 3), now=100.0)
     return room, signer, signer.issue("rm_a", "pl_1", expires=115.0)
 
 

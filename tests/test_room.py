@@ -10,7 +10,6 @@ import pytest
 
 from rdw_core.params import ControllerParams
 from rdw_core.skeleton import SkeletonTable
-from rdw_core.space import PhysicalSpace
 from server.errors import ProtocolError, RoomError
 from server.room.effects import (
     Close,
@@ -25,10 +24,17 @@ from server.room.messages import Encoded
 from server.room.protocol import Ping, Pose, ResetDone, SetProps, Target, parse_client_message
 from server.room.room import Room
 from server.room.state import Phase, RoomConfig
+from tests.spaces import rectangle_table
 
 P = ControllerParams()
-SMALL = SkeletonTable.build(PhysicalSpace.rectangle(3, 3), P)
-LARGE = SkeletonTable.build(PhysicalSpace.rectangle(8, 8), P)
+
+
+def small_table() -> SkeletonTable:
+    return rectangle_table(3, 3)
+
+
+def large_table() -> SkeletonTable:
+    return rectangle_table(8, 8)
 
 
 class Harness:
@@ -114,8 +120,8 @@ def walk_into_wall(h: Harness, pid: str = "a") -> None:
 
 def test_a_wall_resets_everyone_and_all_resume_together() -> None:
     h = Harness()
-    h.join("a", SMALL)
-    h.join("b", LARGE)
+    h.join("a", small_table())
+    h.join("b", large_table())
     h.pose("b", (4.0, 4.0, 0.0), (10.0, 10.0, 0.0))
     walk_into_wall(h)
     assert h.room.reset is not None and h.room.reset.decided
@@ -143,7 +149,7 @@ def test_a_wall_resets_everyone_and_all_resume_together() -> None:
 
 def test_a_turn_under_way_is_folded_into_the_reset() -> None:
     h = Harness()
-    h.join("a", SMALL)
+    h.join("a", small_table())
     h.run(h.room.handle("a", Target(type="target", x=5.0, y=3.0), h.now))
     walk_into_wall(h)  # virtually along +x: the target is 30 degrees or more off
     reset = h.last("a", "reset")
@@ -158,8 +164,8 @@ def test_a_turn_under_way_is_folded_into_the_reset() -> None:
 
 def test_a_player_who_drops_mid_reset_holds_nobody_and_is_told_on_return() -> None:
     h = Harness()
-    h.join("a", SMALL)
-    h.join("b", LARGE)
+    h.join("a", small_table())
+    h.join("b", large_table())
     walk_into_wall(h)
     h.run(h.room.disconnect("b", h.now))
     h.reset_done("a", 1)
@@ -177,8 +183,8 @@ def test_a_player_who_drops_mid_reset_holds_nobody_and_is_told_on_return() -> No
 
 def test_a_reset_that_cannot_finish_times_out() -> None:
     h = Harness()
-    h.join("a", SMALL)
-    h.join("b", LARGE)
+    h.join("a", small_table())
+    h.join("b", large_table())
     walk_into_wall(h)
     h.reset_done("a", 1)  # b stays connected but never turns
     assert "resume" not in h.types("a")
@@ -190,8 +196,8 @@ def test_a_reset_that_cannot_finish_times_out() -> None:
 
 def test_seats_expire_and_dropped_players_leave_after_the_grace() -> None:
     h = Harness()
-    h.run(h.room.reserve_seat("x", "x", "sp", SMALL, h.now))
-    h.join("a", SMALL)
+    h.run(h.room.reserve_seat("x", "x", "sp", small_table(), h.now))
+    h.join("a", small_table())
     h.now += 16
     h.run(h.room.tick(h.now))
     assert "x" not in h.room.players
@@ -206,16 +212,16 @@ def test_seats_expire_and_dropped_players_leave_after_the_grace() -> None:
 
 def test_full_room_and_bad_method() -> None:
     h = Harness(max_players=1)
-    h.join("a", SMALL)
+    h.join("a", small_table())
     with pytest.raises(RoomError, match="full"):
-        h.room.reserve_seat("b", "b", "sp", SMALL, h.now)
+        h.room.reserve_seat("b", "b", "sp", small_table(), h.now)
     with pytest.raises(RoomError, match="unknown method"):
         Room("r", tokens=lambda: "t", method="s2c")
 
 
 def test_bad_poses_get_errors_and_change_nothing() -> None:
     h = Harness()
-    h.join("a", SMALL)
+    h.join("a", small_table())
     h.pose("a", (1.0, 1.0, 0.0), (0.0, 0.0, 0.0))
     before = h.room.players["a"].motion.phys
     stale = Pose.model_validate(
@@ -238,7 +244,7 @@ def test_bad_poses_get_errors_and_change_nothing() -> None:
 
 def test_segment_start_is_detected_and_gets_gains() -> None:
     h = Harness()
-    h.join("a", LARGE)
+    h.join("a", large_table())
     h.run(h.room.handle("a", Target(type="target", x=5.0, y=0.0), h.now))
     for i in range(10):
         h.now += 0.05
@@ -252,7 +258,7 @@ def test_segment_start_is_detected_and_gets_gains() -> None:
 
 def test_a_fairwalk_room_plans_each_turn_toward_a_new_target_once() -> None:
     h = Harness(method="fairwalk")
-    h.join("a", SMALL)
+    h.join("a", small_table())
     # Near the x = 3 wall facing it: a target behind is a half turn, which the rotation
     # gain stretches or shrinks to face the room's long way across.
     h.run(h.room.handle("a", Target(type="target", x=-4.0, y=0.0), h.now))
@@ -272,7 +278,7 @@ def test_a_fairwalk_room_plans_each_turn_toward_a_new_target_once() -> None:
     assert h.room.apply_turn_decision("a", stale.turn, 1.3) == []
     # The paper's method asks for none.
     plain = Harness(method="bottleneck")
-    plain.join("a", SMALL)
+    plain.join("a", small_table())
     plain.run(plain.room.handle("a", Target(type="target", x=-4.0, y=0.0), plain.now))
     plain.pose("a", (2.4, 1.0, 0.0), (0.0, 0.0, 0.0))
     assert plain.turns == []
@@ -280,7 +286,7 @@ def test_a_fairwalk_room_plans_each_turn_toward_a_new_target_once() -> None:
 
 def test_random_target_mode_hands_out_targets_and_refuses_client_targets() -> None:
     h = Harness(target_mode="random", seed=3)
-    h.join("a", LARGE)
+    h.join("a", large_table())
     first = h.last("a", "target")  # handed out on joining, so a segment can start
     assert 2.0 <= math.hypot(first["x"], first["y"]) <= 8.0
     # Walking toward it starts a segment, whose gains arrive before any reset.
@@ -300,7 +306,7 @@ def test_random_target_mode_hands_out_targets_and_refuses_client_targets() -> No
 
 def test_speed_estimate_is_the_mean_of_the_last_segment() -> None:
     h = Harness()
-    h.join("a", LARGE)
+    h.join("a", large_table())
     h.run(h.room.handle("a", Target(type="target", x=3.0, y=0.0), h.now))
     x = 0.0
     while h.room.players["a"].target is not None and x < 4:
@@ -312,7 +318,7 @@ def test_speed_estimate_is_the_mean_of_the_last_segment() -> None:
 
 def test_hello_after_hello_is_an_error() -> None:
     h = Harness()
-    h.join("a", SMALL)
+    h.join("a", small_table())
     hello = parse_client_message('{"type": "hello", "protocol": 1, "seat_token": "x"}')
     h.run(h.room.handle("a", hello, h.now))
     assert h.last("a", "error")["code"] == "invalid_message"
@@ -321,7 +327,7 @@ def test_hello_after_hello_is_an_error() -> None:
 def test_reset_triggers_earlier_for_a_player_with_a_slow_connection() -> None:
     def trigger_x(rtt: float | None) -> float:
         h = Harness()
-        h.join("a", SMALL)
+        h.join("a", small_table())
         if rtt is not None:
             for _ in range(30):
                 h.run(h.room.handle("a", Ping(type="ping", t=0.0, rtt=rtt), h.now))
@@ -388,8 +394,8 @@ def test_whole_numbers_and_arrays_still_fill_numbers_and_tuples() -> None:
 
 def test_property_changes_share_the_event_budget_and_a_no_op_reaches_only_its_sender() -> None:
     h = Harness()
-    h.join("a", SMALL)
-    h.join("b", SMALL)
+    h.join("a", small_table())
+    h.join("b", small_table())
     h.run(h.room.handle("a", SetProps(type="set_props", props={"door": "open"}), h.now))
     seen_by_b = len([m for m in h.inbox["b"] if m["type"] == "props"])
     # The same value again changes nothing: the sender hears the version, nobody else.

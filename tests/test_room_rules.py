@@ -14,13 +14,13 @@ from rdw_core.skeleton import SkeletonTable
 from rdw_core.space import PhysicalSpace
 from server.room.resets import safe_heading
 from server.room.state import Phase, RoomConfig
-from tests.test_room import LARGE, SMALL, Harness, walk_into_wall
+from tests.test_room import Harness, large_table, small_table, walk_into_wall
 
 
 def test_a_player_back_during_the_reset_gets_it_again_and_must_turn() -> None:
     h = Harness()
-    h.join("a", SMALL)
-    h.join("b", LARGE)
+    h.join("a", small_table())
+    h.join("b", large_table())
     h.pose("b", (4.0, 4.0, 0.0), (0.0, 0.0, 0.0))
     walk_into_wall(h)
     heading_b = h.last("b", "reset")["heading"]
@@ -52,7 +52,7 @@ def _late(heading: float) -> Decision:
 def test_late_gains_count_only_for_the_heading_the_player_was_sent() -> None:
     for offset, applied in [(0.05, True), (1.0, False)]:
         h = Harness()
-        h.join("a", SMALL)
+        h.join("a", small_table())
         h.decide = False  # the decisions do not come in time
         walk_into_wall(h)
         h.run(h.room.fall_back(1, h.now))
@@ -105,7 +105,7 @@ def _walk(h: Harness, steps: int, dt: float, step: float, x0: float = 1.0) -> li
 
 def test_many_small_steps_cannot_outrun_the_walking_limit() -> None:
     h = Harness()
-    h.join("a", LARGE)
+    h.join("a", large_table())
     h.pose("a", (1.0, 1.5, 0.0), (1.0, 0.0, 0.0))
     # 4.5 cm every 1/240 s: 10.8 m/s, each step under the tracking noise.
     assert "implausible_pose" in _walk(h, 120, 1 / 240, 0.045)
@@ -114,7 +114,7 @@ def test_many_small_steps_cannot_outrun_the_walking_limit() -> None:
 
 def test_a_network_stall_passes_and_a_walk_goes_on() -> None:
     h = Harness()
-    h.join("a", LARGE)
+    h.join("a", large_table())
     assert _walk(h, 20, 1 / 90, 0.015) == []  # 1.35 m/s
     h.now += 1.5  # nothing for 1.5 s, then the walk as it went on meanwhile
     h.pose("a", (1.3 + 2.0, 1.5, 0.0), (1.3 + 2.0, 0.0, 0.0))
@@ -123,7 +123,7 @@ def test_a_network_stall_passes_and_a_walk_goes_on() -> None:
 
 def test_a_teleport_then_a_consistent_track_is_taken_as_a_recentre_counting_nothing() -> None:
     h = Harness()
-    h.join("a", LARGE)
+    h.join("a", large_table())
     h.pose("a", (1.0, 1.5, 0.0), (1.0, 0.0, 0.0))
     before = h.room.players["a"].virtual_distance
     errors = _walk(h, 30, 0.05, 0.05, x0=5.0)  # jumps 4 m, then walks at 1 m/s
@@ -135,7 +135,7 @@ def test_a_teleport_then_a_consistent_track_is_taken_as_a_recentre_counting_noth
 
 def test_scattered_teleports_are_never_taken() -> None:
     h = Harness()
-    h.join("a", LARGE)
+    h.join("a", large_table())
     h.pose("a", (1.0, 1.5, 0.0), (1.0, 0.0, 0.0))
     for i in range(60):  # three seconds of poses flicking between two far corners
         h.now += 0.05
@@ -147,7 +147,7 @@ def test_scattered_teleports_are_never_taken() -> None:
 
 def test_a_refused_pose_at_a_wall_still_starts_a_reset() -> None:
     h = Harness()
-    h.join("a", SMALL)
+    h.join("a", small_table())
     h.pose("a", (2.0, 1.5, 0.0), (0.0, 0.0, 0.0))
     h.now += 0.02
     h.pose("a", (2.75, 1.5, 0.0), (0.0, 0.0, 0.0))  # 0.75 m in 20 ms, facing the wall
@@ -156,7 +156,7 @@ def test_a_refused_pose_at_a_wall_still_starts_a_reset() -> None:
 
 def test_after_a_reconnect_the_first_pose_may_be_anywhere() -> None:
     h = Harness()
-    h.join("a", LARGE)
+    h.join("a", large_table())
     h.pose("a", (1.0, 1.5, 0.0), (0.0, 0.0, 0.0))
     h.run(h.room.disconnect("a", h.now))
     h.now += 0.2
@@ -175,7 +175,7 @@ def test_a_reconnect_after_the_grace_period_says_the_token_expired() -> None:
     from server.errors import ProtocolError
 
     h = Harness()
-    h.join("a", SMALL)
+    h.join("a", small_table())
     token = h.room.players["a"].reconnect_token
     h.run(h.room.disconnect("a", h.now))
     h.now += 31.0  # past the 30 s grace

@@ -189,11 +189,11 @@ def test_the_relays_fast_encoding_equals_the_world_model() -> None:
     from server.room.effects import Send
     from server.room.messages import Encoded, World
     from server.room.protocol import Pose
-    from tests.test_room import LARGE, Harness
+    from tests.test_room import Harness, large_table
 
     h = Harness(max_players=3)
     for i, pid in enumerate(("a", "b", "c")):
-        h.join(pid, LARGE)
+        h.join(pid, large_table())
         extra = {"head": HEAD, "hands": HANDS} if pid != "c" else {}
         msg = Pose.model_validate(
             {
