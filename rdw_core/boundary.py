@@ -154,6 +154,7 @@ class Clearance:
     __slots__ = (
         "_arrays",
         "_core",
+        "_deepest",
         "_edge_rows",
         "_rule_rows",
         "buffer",
@@ -195,7 +196,8 @@ class Clearance:
             )
         ]  # fmt: skip
         self._rule_rows = [(float(v[0]), float(v[1])) for v in self.rule_vertices]
-        self._core: Polygon | MultiPolygon | None = None  # built on first need (inward_heading)
+        self._core: Polygon | MultiPolygon | None = None  # built on first need (core)
+        self._deepest: float | None = None  # likewise
 
     @property
     def arrays(self) -> KernelArrays:
@@ -211,13 +213,26 @@ class Clearance:
         """Boolean array: the points lie in the walkable region (boundary included)."""
         return shapely.intersects_xy(self.region, x, y)
 
+    def deepest(self) -> float:
+        """How far from every wall the point farthest from them lies: the radius of the
+        largest circle inside the walkable region (found to a thousandth of its size, so
+        a little short of the exact radius, never beyond it)."""
+        if self._deepest is None:
+            circle = shapely.maximum_inscribed_circle(self.region)
+            self._deepest = float(shapely.length(circle))
+        return self._deepest
+
+    def core(self) -> Polygon | MultiPolygon:
+        """The floor at least ``buffer`` from every wall (built on first need)."""
+        if self._core is None:
+            self._core = self.region.buffer(-self.buffer)
+        return self._core
+
     def inward_heading(self, x: float, y: float) -> float:
         """The heading from ``(x, y)`` straight to the nearest point clear of every wall by
         the buffer: the way back in for someone outside the room, or with no path that is
         not due at once (every walk zero long, so the longest says nothing)."""
-        if self._core is None:
-            self._core = self.region.buffer(-self.buffer)
-        core = self._core if not self._core.is_empty else self.region
+        core = self.core() if not self.core().is_empty else self.region
         here = shapely.Point(x, y)
         _, there = shapely.ops.nearest_points(here, core)
         if there.distance(here) <= 1e-9:  # clear already: face the middle of the free floor

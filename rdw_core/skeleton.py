@@ -132,16 +132,23 @@ class SkeletonTable:
         return cls(space, params, positions, t_max, key)
 
 
+# A candidate curve costs about as much as nine edge tests before any edge is tested.
+CANDIDATE_OWN_WORK = 9
+
+
 def build_cost(space: PhysicalSpace, params: ControllerParams) -> float:
     """An estimate of :meth:`SkeletonTable.build`'s work, known before doing it.
 
-    Cells (walkable area over ``delta^2``) x headings x candidate curves x edges and
-    corners each candidate is tested against: the build's inner product, so a service can
-    refuse a layout whose table would take hours. About 1e7 units a second on one core.
+    Cells (the floor at least ``buffer`` from every wall, over ``delta^2``) x headings x
+    candidate curves x (edges and corners each candidate is tested against, plus the
+    candidate's own work, about nine tests' worth): the build's inner loop, so a service
+    can refuse a layout whose table would take hours. A unit took 0.8e-8 to 1.1e-8 s of
+    one core here, from an empty 10 m room to 400 pillars (bench/bench_build_cost.py);
+    counting the whole floor as cells, and edge tests alone, it took 0.26e-8 to 2.9e-8 s.
     """
     clearance = space.clearance(params.buffer)
-    cells = max(1.0, space.walkable.area / params.delta**2)
-    tests = max(1, len(clearance.edge_a) + len(clearance.reflex))
+    cells = max(1.0, clearance.core().area / params.delta**2)
+    tests = len(clearance.edge_a) + len(clearance.reflex) + CANDIDATE_OWN_WORK
     return float(cells * params.orientations * len(params.curvatures) * tests)
 
 

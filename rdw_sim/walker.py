@@ -49,7 +49,14 @@ def random_start(
     rng: np.random.Generator, clearance: Clearance, margin: float, tries: int = 100_000
 ) -> tuple[float, float, float]:
     """A physical start pose: uniform in the room at least ``margin`` from every wall,
-    facing a uniform random way."""
+    facing a uniform random way.
+
+    Where no point is that far from the walls (a corridor a little wider than twice the
+    buffer), the margin is halfway between the buffer and the deepest point instead: the
+    user still starts clear of the buffer, and is due a reset only once they walk."""
+    deepest = clearance.deepest()
+    if deepest <= margin:
+        margin = (clearance.buffer + deepest) / 2
     minx, miny, maxx, maxy = clearance.region.bounds
     for _ in range(tries):
         x, y = rng.uniform(minx, maxx), rng.uniform(miny, maxy)

@@ -53,3 +53,13 @@ def irregular() -> PhysicalSpace:
         [[(1.5, 1.5), (3, 1.5), (2.2, 3)], [(0, 4.5), (1, 4.5), (1, 6), (0, 6)]],
         name="irregular",
     )
+
+
+def pillars(n: int, side: float, size: float = 0.1) -> PhysicalSpace:
+    """An ``n`` x ``n`` grid of square pillars ``size`` m wide in a ``side`` m room."""
+    g, h = side / (n + 1), size / 2
+    centres = [(i * g, j * g) for i in range(1, n + 1) for j in range(1, n + 1)]
+    obstacles = [
+        [(x - h, y - h), (x + h, y - h), (x + h, y + h), (x - h, y + h)] for x, y in centres
+    ]
+    return PhysicalSpace([(0, 0), (side, 0), (side, side), (0, side)], obstacles, name="pillars")

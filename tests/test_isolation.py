@@ -89,7 +89,7 @@ def test_layouts_are_refused_cheapest_check_first(tmp_path: Path) -> None:
         base = server.http
         square = [[0, 0], [5, 0], [5, 5], [0, 5]]
         status, body = http("POST", f"{base}/v1/spaces", {"boundary": square})
-        assert status == 422 and "budget" in body["detail"] and "2.52e+05" in body["detail"]
+        assert status == 422 and "budget" in body["detail"] and "5.78e+05" in body["detail"]
         # 20,000 obstacles are refused on their count, before any geometry.
         tiny = [[[1, 1], [1.01, 1], [1.01, 1.01]]] * 20_000
         status, body = http("POST", f"{base}/v1/spaces", {"boundary": square, "obstacles": tiny})

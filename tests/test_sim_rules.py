@@ -11,11 +11,12 @@ import pytest
 from rdw_core.params import ControllerParams
 from rdw_core.space import PhysicalSpace
 from rdw_sim import METHODS, SimConfig, simulate
-from rdw_sim.batch import Batch, fitting_dt
+from rdw_sim.batch import START_MARGIN, Batch, fitting_dt
 from rdw_sim.methods.fairwalk import FairWalk
-from rdw_sim.walker import TURN, WALK
+from rdw_sim.walker import TURN, WALK, random_start
 from tests.spaces import irregular
 
+P = ControllerParams()
 TIGHT = ControllerParams(buffer=0.05)  # the buffer of OpenRDW2's shipped scene
 
 
@@ -95,3 +96,25 @@ def test_fairwalk_turns_users_within_the_rotation_gain_limits() -> None:
     assert planned and min(planned) >= P.gain_r_min and max(planned) <= P.gain_r_max
     # Both ends of the range get used: turning further (0.8) and less far (1.49).
     assert min(planned) < 1.0 < max(planned)
+
+
+def test_a_corridor_too_narrow_for_the_start_margin_still_starts_clear_of_the_buffer() -> None:
+    # 0.9 m wide: the deepest point is 0.45 m from the walls, no more than the start
+    # margin (buffer + 0.05 m), so no pose could ever be drawn at that margin.
+    corridor = PhysicalSpace.rectangle(0.9, 6)
+    clearance = corridor.clearance(P.buffer)
+    assert clearance.deepest() == pytest.approx(0.45, abs=1e-3)
+    rng = np.random.default_rng(0)
+    starts = [random_start(rng, clearance, P.buffer + START_MARGIN) for _ in range(50)]
+    x, y = np.array([s[0] for s in starts]), np.array([s[1] for s in starts])
+    assert clearance.inside(x, y).all()
+    assert (clearance.wall_distance(x, y) > P.buffer).all()
+    # A room wide enough keeps the margin it was asked for.
+    square = PhysicalSpace.rectangle(3, 3).clearance(P.buffer)
+    far = [random_start(rng, square, P.buffer + START_MARGIN) for _ in range(50)]
+    near = square.wall_distance(np.array([s[0] for s in far]), np.array([s[1] for s in far]))
+    assert (near > P.buffer + START_MARGIN).all()
+    for method in ("none", "s2c", "bottleneck"):
+        (r,) = simulate([corridor], method, np.random.SeedSequence(2).spawn(1),
+                        config=SimConfig(distance=10.0))  # fmt: skip
+        assert r.completed and r.common_resets > 0

@@ -5,9 +5,10 @@ import pytest
 
 from rdw_core.errors import RdwError
 from rdw_core.params import ControllerParams
-from rdw_core.skeleton import SkeletonTable
+from rdw_core.skeleton import SkeletonTable, build_cost
+from rdw_core.space import PhysicalSpace
 from rdw_core.timespan import max_walk_time
-from tests.spaces import holed, square
+from tests.spaces import holed, pillars, square
 
 P = ControllerParams()
 
@@ -66,3 +67,13 @@ def test_key_depends_on_what_the_table_uses() -> None:
     assert a == SkeletonTable.build(square(), P).key
     assert a != SkeletonTable.build(square(), ControllerParams(buffer=0.3)).key
     assert a != SkeletonTable.build(square(6.0), P).key
+
+
+@pytest.mark.parametrize("room", [square(5), holed(), pillars(5, 10)], ids=lambda r: r.name)
+def test_the_build_cost_counts_the_cells_the_table_builds(room: PhysicalSpace) -> None:
+    # A dense pillar room leaves little floor a buffer from every post: counted as the
+    # whole floor it was estimated 3.2x too costly (refusing what builds in 8 s).
+    table = SkeletonTable.build(room, P)
+    c = room.clearance(P.buffer)
+    per_cell = P.orientations * len(P.curvatures) * (len(c.edge_a) + len(c.reflex) + 9)
+    assert build_cost(room, P) / per_cell == pytest.approx(len(table.positions), rel=0.2)

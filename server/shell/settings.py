@@ -64,7 +64,9 @@ class Settings(BaseSettings):
     build_workers: int = _f(1, "table build worker processes", ge=1)
     build_timeout: float = _f(900.0, "seconds before a table build is stopped", gt=0)
     max_pending_builds: int = _f(4, "table builds running or waiting at most", ge=1)
-    max_build_cost: float = _f(2e9, "a layout's table build budget (cost units)", gt=0)
+    max_build_cost: float = _f(
+        2e9, "a layout's table build budget (cost units, about 1e-8 s of one core each)", gt=0
+    )
     max_preview_cost: float = _f(5e7, "budget of a skeleton preview in validate", gt=0)
     log_level: Literal["debug", "info", "warning", "error"] = _f("info", "service log level")
     log_format: Literal["text", "json"] = _f("text", "service log lines")
