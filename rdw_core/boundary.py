@@ -33,6 +33,10 @@ BoolArray = npt.NDArray[np.bool_]
 VERTEX_RULE_DEG = 89.0  # OpenRDW: a corner triggers when less than 89 degrees off heading
 COS_VERTEX_RULE = math.cos(math.radians(VERTEX_RULE_DEG))
 
+# heading_not_due's search: 5 degree steps either way, round to the back.
+NOT_DUE_STEP = math.pi / 36
+NOT_DUE_STEPS = 36
+
 # Where padding sits: a unit edge and a corner this far out are never near a user, since
 # valid rooms lie within rdw_core.space.MAX_COORD (1e4 m) of the origin.
 FAR = 1e6
@@ -227,6 +231,18 @@ class Clearance:
         if self._core is None:
             self._core = self.region.buffer(-self.buffer)
         return self._core
+
+    def heading_not_due(self, x: float, y: float, heading: float) -> float:
+        """``heading``, or else the nearest heading to it (in steps of 5 degrees, left
+        first) that is not due from ``(x, y)``; :meth:`inward_heading` where every heading
+        is due (outside the room, or in a gap narrower than the buffer)."""
+        steps = np.arange(1, NOT_DUE_STEPS + 1)
+        offsets = np.concatenate([[0.0], np.ravel(np.c_[steps, -steps])]) * NOT_DUE_STEP
+        candidates = heading + offsets
+        n = len(candidates)
+        due = self.reset_due(np.full(n, float(x)), np.full(n, float(y)), candidates)
+        free = np.flatnonzero(~due)
+        return float(candidates[free[0]]) if len(free) else self.inward_heading(x, y)
 
     def inward_heading(self, x: float, y: float) -> float:
         """The heading from ``(x, y)`` straight to the nearest point clear of every wall by

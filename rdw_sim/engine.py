@@ -18,6 +18,7 @@ from rdw_core.params import ControllerParams
 from rdw_core.space import PhysicalSpace
 from rdw_sim.batch import RESET_TURN, RESET_WAIT, Batch, SimConfig
 from rdw_sim.methods import Method, PlanningMethod, SteeringMethod, make_method
+from rdw_sim.methods.base import IndexArray
 from rdw_sim.walker import (
     TURN,
     WALK,
@@ -196,6 +197,22 @@ def _start_common_resets(b: Batch, m: Method, moving: BoolArray) -> None:
             b.reset_heading[t] = heads
             b.next_kappa[t] = np.clip(curvs, -k_hi, k_hi)
             b.next_gain[t] = np.clip(gains, b.params.gain_t_min, b.params.gain_t_max)
+    _turn_where_not_due(b, ts)
+
+
+def _turn_where_not_due(b: Batch, ts: IndexArray) -> None:
+    """A reset heading still due where its user stands would start the next common reset
+    at the first step, and the next, for ever: R2G's, in the spikes of a star-shaped room,
+    held every baseline there to a reset every two seconds and no walk at all. Such a user
+    turns to the nearest heading that is not due instead; any other heading is kept as
+    the method chose it."""
+    heads = b.reset_heading[ts]
+    due = np.asarray(b.geo.reset_due(b.px[ts], b.py[ts], heads), dtype=bool)
+    for i, j in zip(*np.nonzero(due), strict=True):
+        t = int(ts[i])
+        b.reset_heading[t, j] = b.geo.clearances[j].heading_not_due(
+            float(b.px[t, j]), float(b.py[t, j]), float(heads[i, j])
+        )
 
 
 def _turn_for_resets(b: Batch, m: Method) -> None:

@@ -63,3 +63,10 @@ def pillars(n: int, side: float, size: float = 0.1) -> PhysicalSpace:
         [(x - h, y - h), (x + h, y - h), (x + h, y + h), (x - h, y + h)] for x, y in centres
     ]
     return PhysicalSpace([(0, 0), (side, 0), (side, side), (0, side)], obstacles, name="pillars")
+
+
+def star(points: int = 12, outer: float = 4.0, inner: float = 2.0) -> PhysicalSpace:
+    """A star-shaped room: ``points`` spikes ``outer`` m from the centre, ``inner`` between."""
+    a = np.pi * np.arange(2 * points) / points
+    r = np.where(np.arange(2 * points) % 2 == 0, outer, inner)
+    return PhysicalSpace(np.c_[r * np.cos(a), r * np.sin(a)], name="star")

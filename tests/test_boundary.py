@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -97,3 +98,18 @@ def test_the_stacked_form_agrees_near_every_wall() -> None:
         ]
         assert got[:, j].tolist() == want
         assert 0 < sum(want) < len(want)  # the sample meets the rule both ways
+
+
+def test_the_heading_not_due_is_the_nearest_one_clear_of_the_rule() -> None:
+    c = PhysicalSpace.rectangle(4, 4).clearance(B)
+    assert c.heading_not_due(2.0, 2.0, 1.0) == 1.0  # in the middle: nothing is due
+    # 0.2 m from the left wall facing it: every heading with a part toward the wall is
+    # due; the nearest that is not lies a quarter turn away (left first, on a tie).
+    h = c.heading_not_due(0.2, 2.0, math.pi)
+    assert not c.reset_due(np.array([0.2]), np.array([2.0]), np.array([h]))[0]
+    assert abs(math.remainder(h - math.pi, 2 * math.pi)) == pytest.approx(math.pi / 2)
+    # In a corner the way out is the diagonal's side: still the nearest free heading.
+    h = c.heading_not_due(0.2, 0.2, -3 * math.pi / 4)
+    assert not c.reset_due(np.array([0.2]), np.array([0.2]), np.array([h]))[0]
+    # Outside the room every heading is due: the way back in.
+    assert c.heading_not_due(-1.0, 2.0, math.pi) == pytest.approx(0.0, abs=1e-9)

@@ -8,13 +8,17 @@ import math
 import numpy as np
 
 from rdw_core.contact import contact_distance
-from rdw_core.controller import Decision, Role
+from rdw_core.controller import Decision, Role, UserState
 from rdw_core.params import ControllerParams
 from rdw_core.skeleton import SkeletonTable
 from rdw_core.space import PhysicalSpace
+from server.room.methods import make_room_method
 from server.room.resets import safe_heading
 from server.room.state import Phase, RoomConfig
+from tests.spaces import star
 from tests.test_room import Harness, large_table, small_table, walk_into_wall
+
+P = ControllerParams()
 
 
 def test_a_player_back_during_the_reset_gets_it_again_and_must_turn() -> None:
@@ -186,3 +190,18 @@ def test_a_reconnect_after_the_grace_period_says_the_token_expired() -> None:
     with pytest.raises(ProtocolError) as unknown:
         h.room.reconnect("not-a-token", h.now)
     assert unknown.value.code == "bad_token"
+
+
+def test_the_none_method_never_resets_a_player_to_a_heading_due_at_once() -> None:
+    # In a star's spike R2G faces across it, at the wall within the buffer: the player
+    # would be due again at their first step, and every step after.
+    room = star()
+    table = SkeletonTable.build(room, P)
+    clearance = room.clearance(P.buffer)
+    method = make_room_method("none", P)
+    for x, y in [(3.05, 0.086), (-0.113, 3.116), (1.38, -2.439)]:
+        user = UserState(user_id="a", table=table, x=x, y=y, heading=0.0, remaining_distance=9)
+        (decision,) = method.on_common_reset([user])
+        assert decision.reset_heading is not None
+        heading = np.array([decision.reset_heading])
+        assert not clearance.reset_due(np.array([x]), np.array([y]), heading)[0], (x, y)

@@ -11,10 +11,10 @@ import pytest
 from rdw_core.params import ControllerParams
 from rdw_core.space import PhysicalSpace
 from rdw_sim import METHODS, SimConfig, simulate
-from rdw_sim.batch import START_MARGIN, Batch, fitting_dt
+from rdw_sim.batch import RESET_TURN, START_MARGIN, Batch, fitting_dt
 from rdw_sim.methods.fairwalk import FairWalk
 from rdw_sim.walker import TURN, WALK, random_start
-from tests.spaces import irregular
+from tests.spaces import irregular, star
 
 P = ControllerParams()
 TIGHT = ControllerParams(buffer=0.05)  # the buffer of OpenRDW2's shipped scene
@@ -118,3 +118,23 @@ def test_a_corridor_too_narrow_for_the_start_margin_still_starts_clear_of_the_bu
         (r,) = simulate([corridor], method, np.random.SeedSequence(2).spawn(1),
                         config=SimConfig(distance=10.0))  # fmt: skip
         assert r.completed and r.common_resets > 0
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_no_reset_turns_a_user_to_a_heading_that_is_due_at_once(method: str) -> None:
+    # R2G's heading in a star's spikes pointed at a wall within the buffer: the next
+    # reset began at the first step, for ever (300 resets in 600 s, no metre walked).
+    spaces = [star(), PhysicalSpace.rectangle(5, 5)]
+    seen = {"resetting": 0}
+
+    def watch(b: Batch) -> None:
+        turning = b.phase == RESET_TURN  # in place: the position is where the reset began
+        if turning.any():
+            due = b.geo.reset_due(b.px, b.py, b.reset_heading)
+            assert not (due & turning).any()
+            seen["resetting"] += int(turning.sum())
+
+    config = SimConfig(distance=15.0, max_time=300.0)
+    (r,) = simulate(spaces, method, np.random.SeedSequence(1).spawn(1), P, config, watch)
+    assert seen["resetting"] > 0
+    assert r.completed and r.common_resets < 40, r

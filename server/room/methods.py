@@ -94,7 +94,11 @@ class NoRedirection:
         fx, fy = thomas_force(rooms, x, y)
         # R2G checks the wall normal for whoever is within the buffer (R2G_Resetter.cs:46-48).
         due = np.zeros((1, 1), dtype=bool)
-        return float(r2g_headings(rooms, fx, fy, x, y, h, due, self.params.buffer)[0, 0])
+        heading = float(r2g_headings(rooms, fx, fy, x, y, h, due, self.params.buffer)[0, 0])
+        # As in the simulator: a heading due where the player stands would start the next
+        # reset at their first step (R2G's in the spikes of a star-shaped room).
+        clearance = user.space.clearance(self.params.buffer)
+        return clearance.heading_not_due(user.x, user.y, heading)
 
     @staticmethod
     def _plain(user: UserState, heading: float | None) -> Decision:
