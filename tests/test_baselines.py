@@ -14,10 +14,11 @@ from rdw_core.params import ControllerParams
 from rdw_core.space import PhysicalSpace
 from rdw_sim import SimConfig
 from rdw_sim.batch import Batch
-from rdw_sim.methods import SteeringMethod, make_method
+from rdw_sim.methods import SteeringMethod, apf, make_method
 from rdw_sim.methods.apf import DAPF, ThomasAPF
 from rdw_sim.methods.forces import r2g_headings, rooms_of
 from rdw_sim.methods.steer_to import S2C, S2O, ZigZag
+from tests.spaces import disc
 
 P = ControllerParams()
 R = P.min_radius  # CURVATURE_RADIUS = 7.5 (GlobalConfiguration.cs:104)
@@ -730,3 +731,21 @@ def test_gains_apply_only_while_turning_or_walking_and_within_the_limits(name: s
                 assert extra == 0.0
             else:
                 assert abs(extra) <= speed * DT / gain / R + 1e-15
+
+
+def test_dapf_searches_a_big_batch_a_chunk_at_a_time_with_the_same_targets(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    # A room of many corners in a batch of many trials: the pair table (trials x users x
+    # V x V) is searched in chunks of rows, which must not change a single target.
+    rooms = [disc(3.0, 64), L_SHAPE]
+    b = Batch(rooms, np.random.SeedSequence(0).spawn(40), P, SimConfig())
+    m = DAPF()
+    m.setup(b)
+    whole = m.steering_target(b.px, b.py)
+    monkeypatch.setattr(apf, "PAIR_TABLE_CELLS", 3 * 2 * 64 * 64)  # three trials a chunk
+    chunked = m.steering_target(b.px, b.py)
+    assert whole[2].any()  # some users have a target to find
+    for a, c in zip(whole, chunked, strict=True):
+        assert a.shape == c.shape == b.px.shape
+        np.testing.assert_array_equal(a, c)

@@ -22,6 +22,9 @@ from rdw_sim.methods.forces import (
     steering_direction,
 )
 
+# Cells of one array of DAPF's pair search at a time (16 MB of float64).
+PAIR_TABLE_CELLS = 2_000_000
+
 
 class ThomasAPF(SteeringMethod):
     """Thomas et al. (ThomasAPF_Redirector.cs): steer along the normalised negative
@@ -193,7 +196,29 @@ class DAPF(ThomasAPF):
         self, x: FloatArray, y: FloatArray
     ) -> tuple[FloatArray, FloatArray, FloatArray]:
         """The steering target (:167-318) for users at ``(..., n)``, and whether there is
-        one (1.0) or the pull is nothing (0.0)."""
+        one (1.0) or the pull is nothing (0.0).
+
+        The search holds a ``V x V`` table of vertex pairs per user: rows of trials are
+        searched a chunk at a time, so that a room of a thousand corners in a batch of a
+        hundred trials needs tens of megabytes, not tens of gigabytes."""
+        n, v = self.corner_x.shape
+        rows_x = np.reshape(x, (-1, n))
+        rows_y = np.reshape(y, (-1, n))
+        chunk = max(1, PAIR_TABLE_CELLS // (n * v * v))
+        if len(rows_x) <= chunk:
+            return self._steering_target(x, y)
+        parts = [
+            self._steering_target(rows_x[i : i + chunk], rows_y[i : i + chunk])
+            for i in range(0, len(rows_x), chunk)
+        ]
+        tx, ty, found = (
+            np.concatenate([p[k] for p in parts]).reshape(np.shape(x)) for k in range(3)
+        )
+        return tx, ty, found
+
+    def _steering_target(
+        self, x: FloatArray, y: FloatArray
+    ) -> tuple[FloatArray, FloatArray, FloatArray]:
         dy = self.corner_y - y[..., None]  # (..., n, V): every vertex's y offset from the target
         above = self.corner_valid & (dy >= 0)
         up_c = np.where(above, dy, np.inf)
