@@ -175,9 +175,27 @@ def _rotation_gain(b: Batch, g: float) -> float:
     return float(np.clip(g, b.params.gain_r_min, b.params.gain_r_max))
 
 
+# Batches of at most this many users test the reset rule pose by pose, in plain Python:
+# numpy's cost per call is most of a step's for one trial (the same rule, the same
+# answers; tests hold the two forms to each other).
+POSE_BY_POSE = 8
+
+
+def _due(b: Batch) -> BoolArray:
+    """Who is due a reset where they stand, facing where they face."""
+    if b.px.size > POSE_BY_POSE:
+        return np.asarray(b.geo.reset_due(b.px, b.py, b.ph), dtype=bool)
+    due = np.zeros(b.shape, dtype=np.bool_)
+    rows = zip(b.px.tolist(), b.py.tolist(), b.ph.tolist(), strict=True)
+    for i, (xs, ys, hs) in enumerate(rows):
+        for j, (room, x, y, h) in enumerate(zip(b.geo.clearances, xs, ys, hs, strict=True)):
+            due[i, j] = room.reset_due_one(x, y, h)
+    return due
+
+
 def _start_common_resets(b: Batch, m: Method, moving: BoolArray) -> None:
     """A trial in which any moving user is due starts a common reset for all its users."""
-    due = np.asarray(b.geo.reset_due(b.px, b.py, b.ph), dtype=bool) & moving
+    due = _due(b) & moving
     trial_due = due.any(axis=1) & ~b.in_reset & b.live
     if not trial_due.any():
         return
