@@ -147,9 +147,22 @@ def build_cost(space: PhysicalSpace, params: ControllerParams) -> float:
     counting the whole floor as cells, and edge tests alone, it took 0.26e-8 to 2.9e-8 s.
     """
     clearance = space.clearance(params.buffer)
-    cells = max(1.0, clearance.core().area / params.delta**2)
     tests = len(clearance.edge_a) + len(clearance.reflex) + CANDIDATE_OWN_WORK
-    return float(cells * params.orientations * len(params.curvatures) * tests)
+    return float(
+        estimated_cells(space, params) * params.orientations * len(params.curvatures) * tests
+    )
+
+
+def estimated_cells(space: PhysicalSpace, params: ControllerParams) -> float:
+    """About how many cells a table has: the floor a buffer from every wall over
+    ``delta^2`` (at least one)."""
+    return max(1.0, float(space.clearance(params.buffer).core().area) / params.delta**2)
+
+
+def estimated_bytes(space: PhysicalSpace, params: ControllerParams) -> float:
+    """About how much memory a table takes: a time per cell and heading, a position per
+    cell (float64)."""
+    return estimated_cells(space, params) * 8.0 * (params.orientations + 2)
 
 
 def skeleton_positions(space: PhysicalSpace, params: ControllerParams) -> FloatArray:

@@ -24,6 +24,7 @@ from rdw_sim.walker import (
     WALK,
     BoolArray,
     WalkStep,
+    clip,
     finish_step,
     move_on_arc,
     move_virtual,
@@ -129,7 +130,7 @@ def _walk(b: Batch, m: Method, moving: BoolArray) -> None:
         b.walk_advance = w.adv
         steer, gain = m.steer(b, dt)
         steer = np.where(moving, steer, 0.0)
-        gain = np.clip(gain, g_lo, g_hi)
+        gain = clip(gain, g_lo, g_hi)
         s = w.adv / gain
         b.px += s * np.cos(b.ph)
         b.py += s * np.sin(b.ph)

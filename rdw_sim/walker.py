@@ -36,6 +36,13 @@ def wrap(angle: FloatArray) -> FloatArray:
     return np.asarray(np.remainder(angle + np.pi, 2 * np.pi) - np.pi)
 
 
+def clip(value: FloatArray, lo: float, hi: float) -> FloatArray:
+    """``np.clip(value, lo, hi)`` for bounds other than zero, without its Python-level
+    wrapper, which cost more than the clipping on every step of a single trial. (With a
+    bound of zero the two can differ in the sign of a zero result.)"""
+    return np.asarray(np.minimum(np.maximum(value, lo), hi))
+
+
 def random_turn_target(
     rng: np.random.Generator, x: float, y: float, heading: float
 ) -> tuple[float, float]:
@@ -98,7 +105,7 @@ def plan_step(
     drifted = moving & (phase == WALK) & (np.abs(bearing) > FACING_TOLERANCE)
     phase[drifted] = TURN
     turning = moving & (phase == TURN)
-    rot = np.where(turning, np.clip(bearing, -turn_rate * dt, turn_rate * dt), 0.0)
+    rot = np.where(turning, clip(bearing, -turn_rate * dt, turn_rate * dt), 0.0)
     walking = moving & (phase == WALK)
     to_go = np.hypot(tx - vx, ty - vy)
     adv = np.where(walking, np.minimum(speed * dt, to_go), 0.0)
@@ -142,7 +149,7 @@ def turn_toward(
     """``heading`` turned toward ``goal`` by at most ``max_turn`` (the shortest way), and
     the angle still to turn afterwards."""
     diff = wrap(goal - heading)
-    turn = np.clip(diff, -max_turn, max_turn)
+    turn = clip(diff, -max_turn, max_turn)
     return heading + turn, diff - turn
 
 

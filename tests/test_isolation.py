@@ -279,3 +279,34 @@ def test_a_unity_play_area_is_not_mirrored_and_a_webxr_one_is(tmp_path: Path) ->
             "POST", f"{base}/v1/spaces", {"frame": "unreal", "bounds_geometry": points}
         )
         assert status == 422 and "frame" in body["detail"]
+
+
+def test_a_space_being_seated_is_in_use_and_a_table_too_big_is_refused(tmp_path: Path) -> None:
+    # A space deleted while a seat's table was still being made left that seat on a space
+    # that no longer existed (the seat went through: 201, and the space was 404).
+    with live_server(tmp_path, build_workers=1, max_table_mb=1.0) as server:
+
+        async def scenario() -> None:
+            base = server.http
+            space = await new_space(base, 3, 3)  # its own table is built here
+            room = await new_room(base, max_players=1, params={"orientations": 40})
+            # The one builder taken: the seat's table (40 headings) waits behind it.
+            busy = asyncio.ensure_future(server.service.builds.run(time.sleep, 1.5))
+            await asyncio.sleep(0.2)
+            seating = asyncio.ensure_future(
+                ahttp("POST", f"{base}/v1/rooms/{room}/seats", {"name": "x", "space_id": space})
+            )
+            await asyncio.sleep(0.3)
+            status, body = await ahttp("DELETE", f"{base}/v1/spaces/{space}")
+            assert status == 409 and body["code"] == "space_in_use", body
+            status, body = await seating
+            assert status == 201, body
+            await busy
+            # A table's memory has a budget too (cells x headings), named in the refusal.
+            big = await new_room(base, max_players=1, params={"delta": 0.1, "orientations": 120})
+            seat_body = {"name": "y", "space_id": await new_space(base, 6, 6)}  # 2.6 MB
+            status, body = await ahttp("POST", f"{base}/v1/rooms/{big}/seats", seat_body)
+            assert status == 422 and body["code"] == "build_too_costly", body
+            assert "MB" in body["detail"] and "the limit is 1 MB" in body["detail"], body
+
+        run(scenario, 30)

@@ -205,3 +205,23 @@ def test_the_none_method_never_resets_a_player_to_a_heading_due_at_once() -> Non
         assert decision.reset_heading is not None
         heading = np.array([decision.reset_heading])
         assert not clearance.reset_due(np.array([x]), np.array([y]), heading)[0], (x, y)
+
+
+def test_a_socket_replaced_by_a_reconnect_is_not_announced_again() -> None:
+    # One token reconnecting over and over sent the roommate a player_joined each time,
+    # and no player_left: a flood of frames into their queue from one client.
+    h = Harness()
+    h.join("a", small_table())
+    h.join("b", large_table())
+    h.inbox["a"] = []
+    token = h.room.players["b"].reconnect_token
+    for _ in range(3):  # b is connected: each reconnect replaces its socket
+        _, effects = h.room.reconnect(token, h.now)
+        h.run(effects)
+        assert "welcome" in h.types("b")
+    assert "player_joined" not in h.types("a")
+    # After a real drop the others are told b is back.
+    h.run(h.room.disconnect("b", h.now))
+    _, effects = h.room.reconnect(token, h.now)
+    h.run(effects)
+    assert h.types("a").count("player_joined") == 1

@@ -62,9 +62,13 @@ def reconnect(room: RoomState, token: str, now: float) -> tuple[str, list[Effect
     for player in room.players.values():
         if player.seated and hmac.compare_digest(player.reconnect_token.encode(), wanted):
             effects: list[Effect] = []
-            if player.connected:
+            replaced = player.connected
+            if replaced:
                 effects.append(Close(player.player_id, CloseCode.REPLACED, "replaced"))
-            return player.player_id, effects + _attach(room, player, now, rejoin=True)
+            # The others never saw a replaced socket go: telling them it joined again would
+            # let one token flood their queues with player_joined, a frame a reconnect.
+            attached = _attach(room, player, now, rejoin=True, announce=not replaced)
+            return player.player_id, effects + attached
     for expired in room.expired_tokens:
         if hmac.compare_digest(expired.encode(), wanted):
             raise ProtocolError(
@@ -80,7 +84,9 @@ def _open(room: RoomState) -> None:
         raise ProtocolError(ErrorCode.ROOM_CLOSED, "the room was closed")
 
 
-def _attach(room: RoomState, player: Player, now: float, *, rejoin: bool) -> list[Effect]:
+def _attach(
+    room: RoomState, player: Player, now: float, *, rejoin: bool, announce: bool = True
+) -> list[Effect]:
     pid = player.player_id
     if player.lifecycle is Lifecycle.RESERVED:
         player.phase = Phase.RESETTING if room.reset else Phase.IDLE
@@ -97,11 +103,10 @@ def _attach(room: RoomState, player: Player, now: float, *, rejoin: bool) -> lis
     if player.excused and room.reset and pid in room.reset.messages:
         # Back while the reset is still open: they turn like everyone else after all.
         player.reset_done = player.excused = False
-    effects: list[Effect] = [
-        Send((pid,), views.welcome(room, player, now)),
-        Send(room.others(pid), views.player_joined(player)),
-        Log("rejoin" if rejoin else "join", pid, {"name": player.name}),
-    ]
+    effects: list[Effect] = [Send((pid,), views.welcome(room, player, now))]
+    if announce:
+        effects.append(Send(room.others(pid), views.player_joined(player)))
+    effects.append(Log("rejoin" if rejoin else "join", pid, {"name": player.name}))
     # A resume missed while away comes first, then the reset open now (if any).
     if player.missed_reset is not None:
         missed = Resume(

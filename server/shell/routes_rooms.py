@@ -252,7 +252,8 @@ async def reserve_seat(
         raise HTTPException(404, f"no live room {room_id}")
     live.room.begin_reservation()
     try:
-        table = await svc.table_for(body.space_id, live.room.params)
+        with svc.seating(body.space_id):
+            table = await svc.table_for(body.space_id, live.room.params)
     except BuildRefusedError as exc:
         raise refused(exc) from None
     except ClusterUnavailableError as exc:

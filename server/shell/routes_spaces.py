@@ -171,7 +171,7 @@ async def create_space(layout: LayoutIn, svc: ServiceDep, _: WriterDep) -> Space
             "build_ms": round(build_ms, 2),
         },
     }
-    svc.tables[table.key] = table
+    svc.tables.put(table)
     stored = svc.store.put_space(
         space_id, space.name, space.to_dict(), table.to_bytes(), table.key, info, time.time()
     )
@@ -234,7 +234,8 @@ async def delete_space(space_id: str, svc: ServiceDep, _: WriterDep) -> Response
         raise HTTPException(404, f"no space {space_id}")
     if svc.space_in_use(space_id):
         raise ApiError(409, f"space {space_id} is used by a live room", "space_in_use")
-    await asyncio.wrap_future(svc.store.delete_space(space_id))
-    if svc.cluster is not None:  # or another process would bring it back from Redis
-        await svc.cluster.unshare_space(space_id)
+    with svc.deleting(space_id):
+        await asyncio.wrap_future(svc.store.delete_space(space_id))
+        if svc.cluster is not None:  # or another process would bring it back from Redis
+            await svc.cluster.unshare_space(space_id)
     return Response(status_code=204)

@@ -14,7 +14,8 @@ import logging
 import math
 import secrets
 import time
-from collections.abc import Callable
+from collections import Counter
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -22,7 +23,13 @@ from pebble import ProcessExpired
 
 from rdw_core.errors import TableMismatchError
 from rdw_core.params import ControllerParams
-from rdw_core.skeleton import SkeletonTable, build_cost, table_key
+from rdw_core.skeleton import (
+    SkeletonTable,
+    build_cost,
+    estimated_bytes,
+    estimated_cells,
+    table_key,
+)
 from rdw_core.space import PhysicalSpace
 from server.errors import CloseCode, ErrorCode, RoomError
 from server.room.effects import (
@@ -45,6 +52,7 @@ from server.shell.metrics import Metrics
 from server.shell.pools import PoolClosedError, PoolFullError, WorkerPool
 from server.shell.settings import Settings
 from server.shell.store import Store, load_or_create_secret
+from server.shell.table_cache import TableCache
 from server.shell.workers import UserSpec
 
 log = logging.getLogger("fairwalk")
@@ -99,7 +107,9 @@ class Service:
             "Open player connections.",
             lambda: sum(len(r.conns) for r in self.rooms.values()),
         )
-        self.tables: dict[str, SkeletonTable] = {}
+        self.tables = TableCache(settings.table_cache_mb * 1024 * 1024)
+        self._seating: Counter[str] = Counter()  # seats being prepared, by space
+        self._deleting: set[str] = set()  # spaces whose deletion is under way
         self._building: dict[str, asyncio.Future[SkeletonTable]] = {}
         self.decisions = WorkerPool(
             "decision", settings.decision_workers, str(db_path), timeout=settings.decision_timeout
@@ -265,10 +275,18 @@ class Service:
             else:  # other parameters than the space's own: the workers read it from here
                 stored = self.store.put_table(key, space.to_dict(), blob)
             await asyncio.wrap_future(stored)
-        self.tables[key] = table
+        self.tables.put(table)
         return table
 
     def check_cost(self, space: PhysicalSpace, params: ControllerParams, budget: float) -> float:
+        size_mb = estimated_bytes(space, params) / 2**20
+        if size_mb > self.settings.max_table_mb:
+            raise BuildRefusedError(
+                f"the skeleton table would take {size_mb:.3g} MB (about "
+                f"{estimated_cells(space, params):.0f} cells x {params.orientations} "
+                f"headings); the limit is {self.settings.max_table_mb:g} MB: use a smaller "
+                f"layout, or a coarser delta or fewer orientations"
+            )
         cost = build_cost(space, params)
         if cost > budget:
             raise BuildRefusedError(
@@ -310,11 +328,35 @@ class Service:
         return await asyncio.to_thread(SkeletonTable.from_bytes, blob, space, params)
 
     def space_in_use(self, space_id: str) -> bool:
-        return any(
+        """A live room's player has the space, or a seat for it is being prepared."""
+        return space_id in self._seating or any(
             p.space_id == space_id
             for live in self.rooms.values()
             for p in live.room.players.values()
         )
+
+    @contextlib.contextmanager
+    def seating(self, space_id: str) -> Iterator[None]:
+        """While a seat on ``space_id`` is prepared (its table loaded or built), the space
+        counts as in use: deleting it then would leave the seat on a space that is gone."""
+        if space_id in self._deleting:
+            raise RoomError(f"no space {space_id}")
+        self._seating[space_id] += 1
+        try:
+            yield
+        finally:
+            self._seating[space_id] -= 1
+            if not self._seating[space_id]:
+                del self._seating[space_id]
+
+    @contextlib.contextmanager
+    def deleting(self, space_id: str) -> Iterator[None]:
+        """While a space is deleted, no seat on it begins."""
+        self._deleting.add(space_id)
+        try:
+            yield
+        finally:
+            self._deleting.discard(space_id)
 
     # -- rooms ---------------------------------------------------------------------------
 

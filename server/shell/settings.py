@@ -68,6 +68,8 @@ class Settings(BaseSettings):
         2e9, "a layout's table build budget (cost units, about 1e-8 s of one core each)", gt=0
     )
     max_preview_cost: float = _f(5e7, "budget of a skeleton preview in validate", gt=0)
+    max_table_mb: float = _f(64.0, "a layout's table size budget, MB (cells x headings)", gt=0)
+    table_cache_mb: int = _f(256, "skeleton tables kept in memory, MB", ge=1)
     log_level: Literal["debug", "info", "warning", "error"] = _f("info", "service log level")
     log_format: Literal["text", "json"] = _f("text", "service log lines")
     commit_interval: float = _f(0.05, "seconds the event log gathers before a commit", gt=0)
