@@ -201,7 +201,7 @@ class Clearance:
         ]  # fmt: skip
         self._rule_rows = [(float(v[0]), float(v[1])) for v in self.rule_vertices]
         self._core: Polygon | MultiPolygon | None = None  # built on first need (core)
-        self._deepest: float | None = None  # likewise
+        self._deepest: tuple[float, float, float] | None = None  # likewise (deepest)
 
     @property
     def arrays(self) -> KernelArrays:
@@ -221,9 +221,18 @@ class Clearance:
         """How far from every wall the point farthest from them lies: the radius of the
         largest circle inside the walkable region (found to a thousandth of its size, so
         a little short of the exact radius, never beyond it)."""
+        return self._inscribed()[2]
+
+    def deepest_point(self) -> tuple[float, float]:
+        """The centre of that circle."""
+        x, y, _ = self._inscribed()
+        return x, y
+
+    def _inscribed(self) -> tuple[float, float, float]:
         if self._deepest is None:
             circle = shapely.maximum_inscribed_circle(self.region)
-            self._deepest = float(shapely.length(circle))
+            (x, y), _ = shapely.get_coordinates(circle)
+            self._deepest = (float(x), float(y), float(shapely.length(circle)))
         return self._deepest
 
     def core(self) -> Polygon | MultiPolygon:

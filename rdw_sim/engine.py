@@ -223,8 +223,9 @@ def _turn_where_not_due(b: Batch, ts: IndexArray) -> None:
     """A reset heading still due where its user stands would start the next common reset
     at the first step, and the next, for ever: R2G's, in the spikes of a star-shaped room,
     held every baseline there to a reset every two seconds and no walk at all. Such a user
-    turns to the nearest heading that is not due instead; any other heading is kept as
-    the method chose it."""
+    turns to the nearest heading that is not due instead, and walks off it with neutral
+    gains (a planning method's were planned for the heading it chose); any other heading
+    is kept as the method chose it."""
     heads = b.reset_heading[ts]
     due = np.asarray(b.geo.reset_due(b.px[ts], b.py[ts], heads), dtype=bool)
     for i, j in zip(*np.nonzero(due), strict=True):
@@ -232,6 +233,8 @@ def _turn_where_not_due(b: Batch, ts: IndexArray) -> None:
         b.reset_heading[t, j] = b.geo.clearances[j].heading_not_due(
             float(b.px[t, j]), float(b.py[t, j]), float(heads[i, j])
         )
+        b.next_kappa[t, j] = 0.0
+        b.next_gain[t, j] = 1.0
 
 
 def _turn_for_resets(b: Batch, m: Method) -> None:

@@ -60,7 +60,8 @@ def random_start(
 
     Where no point is that far from the walls (a corridor a little wider than twice the
     buffer), the margin is halfway between the buffer and the deepest point instead: the
-    user still starts clear of the buffer, and is due a reset only once they walk."""
+    user still starts clear of the buffer, and is due a reset only once they walk. Where
+    even that floor is too thin to be drawn at random, the deepest point itself."""
     deepest = clearance.deepest()
     if deepest <= margin:
         margin = (clearance.buffer + deepest) / 2
@@ -72,6 +73,9 @@ def random_start(
             and clearance.wall_distance(np.array([x]), np.array([y]))[0] > margin
         ):
             return float(x), float(y), float(rng.uniform(-math.pi, math.pi))
+    if deepest > clearance.buffer:  # a floor clear of the buffer, too thin to hit at random
+        x, y = clearance.deepest_point()
+        return x, y, float(rng.uniform(-math.pi, math.pi))
     raise InvalidSetupError(f"no start {margin} m clear of the walls in {tries} tries")
 
 

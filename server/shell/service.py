@@ -291,7 +291,7 @@ class Service:
         if cost > budget:
             raise BuildRefusedError(
                 f"the skeleton table would cost {cost:.3g} units (cells x headings x "
-                f"candidates x edges); the budget is {budget:.3g}: use a smaller or simpler "
+                f"candidates x tests); the budget is {budget:.3g}: use a smaller or simpler "
                 f"layout, or a coarser delta or fewer orientations"
             )
         return cost

@@ -20,6 +20,8 @@ def table_bytes(table: SkeletonTable) -> int:
 
 
 class TableCache:
+    """Tables by key, least recently used first, within ``max_bytes`` (bar the newest)."""
+
     def __init__(self, max_bytes: int) -> None:
         self.max_bytes = max_bytes
         self.bytes = 0
