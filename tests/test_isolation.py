@@ -310,3 +310,31 @@ def test_a_space_being_seated_is_in_use_and_a_table_too_big_is_refused(tmp_path:
             assert "MB" in body["detail"] and "the limit is 1 MB" in body["detail"], body
 
         run(scenario, 30)
+
+
+def test_tables_for_a_rooms_own_parameters_go_when_no_room_uses_them(tmp_path: Path) -> None:
+    # A client seating one space under ever new parameters (each buffer value a new
+    # table) grew the store by a table each time, for good: 513 MB in 48 seats.
+    import sqlite3
+
+    def stored() -> int:
+        with sqlite3.connect(tmp_path / "fairwalk.sqlite3") as conn:
+            return int(conn.execute("SELECT COUNT(*) FROM tables").fetchone()[0])
+
+    with live_server(tmp_path) as server:
+
+        async def scenario() -> None:
+            base = server.http
+            space = await new_space(base, 4, 4)
+            rooms = [await new_room(base, params={"buffer": b}) for b in (0.35, 0.36)]
+            for room in rooms:
+                await seat(base, room, space, "x")
+            assert stored() == 2 and len(server.service.tables) == 3  # and the space's own
+            assert (await ahttp("DELETE", f"{base}/v1/rooms/{rooms[0]}"))[0] == 204
+            await asyncio.sleep(0.3)  # the store's next commit
+            assert stored() == 1 and len(server.service.tables) == 2
+            assert (await ahttp("DELETE", f"{base}/v1/rooms/{rooms[1]}"))[0] == 204
+            await asyncio.sleep(0.3)
+            assert stored() == 0 and len(server.service.tables) == 1
+
+        run(scenario, 30)

@@ -110,6 +110,10 @@ class Service:
         self.tables = TableCache(settings.table_cache_mb * 1024 * 1024)
         self._seating: Counter[str] = Counter()  # seats being prepared, by space
         self._deleting: set[str] = set()  # spaces whose deletion is under way
+        # Tables stored for parameters other than their space's own, for the workers to
+        # read while rooms use them (_release_unused_tables). None is in use at a start.
+        self._extra_keys: set[str] = set()
+        self.store.delete_all_extra_tables().result(timeout=30)
         self._building: dict[str, asyncio.Future[SkeletonTable]] = {}
         self.decisions = WorkerPool(
             "decision", settings.decision_workers, str(db_path), timeout=settings.decision_timeout
@@ -214,6 +218,7 @@ class Service:
                 if live.room.closed:  # closed itself (empty past its time to live)
                     self.rooms.pop(live.room.room_id, None)
                     self.store.set_room_state(live.room.room_id, "closed", now)
+                    self._release_unused_tables()
                     if self.cluster is not None:  # not awaited: the clocks go on
                         self._spawn_free(self.cluster.forget(live.room.room_id))
 
@@ -274,6 +279,7 @@ class Service:
                 stored = self.store.replace_space_table(space_id, blob)
             else:  # other parameters than the space's own: the workers read it from here
                 stored = self.store.put_table(key, space.to_dict(), blob)
+                self._extra_keys.add(key)
             await asyncio.wrap_future(stored)
         self.tables.put(table)
         return table
@@ -326,6 +332,21 @@ class Service:
             raise BuildRefusedError("the table builder failed; try again", busy=True) from None
         self.metrics.build_seconds.observe(seconds)
         return await asyncio.to_thread(SkeletonTable.from_bytes, blob, space, params)
+
+    def _release_unused_tables(self) -> None:
+        """Drop, from memory and from the store, the tables for other parameters than a
+        space's own that no live room's player has: a client seating one space under
+        ever new parameters (every buffer value is a new table) filled the disk with them.
+        Not while a seat is being prepared, which may be about to use one."""
+        if self._seating or not self._extra_keys:
+            return
+        used = {p.table.key for live in self.rooms.values() for p in live.room.players.values()}
+        unused = self._extra_keys - used
+        if unused:
+            self._extra_keys -= unused
+            for key in unused:
+                self.tables.drop(key)
+            self.store.delete_tables(sorted(unused))
 
     def space_in_use(self, space_id: str) -> bool:
         """A live room's player has the space, or a seat for it is being prepared."""
@@ -421,6 +442,7 @@ class Service:
             task.cancel()
         now = self.now()
         self.dispatch(live, live.room.close(now))
+        self._release_unused_tables()
         await asyncio.wrap_future(self.store.set_room_state(room_id, "closed", now))
         if self.cluster is not None:
             await self.cluster.forget(room_id)

@@ -183,6 +183,15 @@ class Store:
             )
         )
 
+    def delete_all_extra_tables(self) -> Future[Any]:
+        """Every table :meth:`put_table` stored: at a start no room uses any of them."""
+        return self.submit(lambda conn: conn.execute("DELETE FROM tables"))
+
+    def delete_tables(self, keys: list[str]) -> Future[Any]:
+        """Drop tables :meth:`put_table` stored (a space's own stays with its space)."""
+        rows = [(k,) for k in keys]
+        return self.submit(lambda conn: conn.executemany("DELETE FROM tables WHERE key = ?", rows))
+
     def delete_space(self, space_id: str) -> Future[Any]:
         return self.submit(
             lambda conn: conn.execute("DELETE FROM spaces WHERE id = ?", (space_id,))

@@ -39,6 +39,11 @@ class TableCache:
             self._tables.move_to_end(key)
         return table
 
+    def drop(self, key: str) -> None:
+        table = self._tables.pop(key, None)
+        if table is not None:
+            self.bytes -= table_bytes(table)
+
     def clear(self) -> None:
         self._tables.clear()
         self.bytes = 0

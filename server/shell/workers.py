@@ -10,7 +10,6 @@ from __future__ import annotations
 import os
 import sqlite3
 import time
-from collections import OrderedDict
 from dataclasses import dataclass
 from typing import Any
 
@@ -21,11 +20,14 @@ from rdw_core.params import ControllerParams
 from rdw_core.skeleton import SkeletonTable
 from rdw_core.space import PhysicalSpace
 from server.room.methods import RoomMethod, make_room_method
+from server.shell.table_cache import TableCache
 
-TABLES_KEPT = 64  # per worker; a table of a 10 m room is about 100 kB
+# Per worker, the tables it has used, least recently used first: a table of a 10 m room at
+# the default parameters is about 100 kB, one at the size budget 64 MB.
+TABLE_BYTES_KEPT = 256 * 1024 * 1024
 
 _db_path: str | None = None
-_tables: OrderedDict[str, SkeletonTable] = OrderedDict()
+_tables = TableCache(TABLE_BYTES_KEPT)
 _methods: dict[tuple[str, ControllerParams], RoomMethod] = {}
 
 
@@ -109,14 +111,11 @@ def _user(spec: UserSpec, params: ControllerParams) -> UserState:
 def _table(key: str, params: ControllerParams) -> SkeletonTable:
     table = _tables.get(key)
     if table is not None:
-        _tables.move_to_end(key)
         return table
     layout, blob = _stored(key)
     space = PhysicalSpace.from_dict(layout, buffer=params.buffer)
     table = SkeletonTable.from_bytes(blob, space, params)
-    _tables[key] = table
-    while len(_tables) > TABLES_KEPT:
-        _tables.popitem(last=False)
+    _tables.put(table)
     return table
 
 
