@@ -141,6 +141,7 @@ def test_keys_in_urls_only_open_websockets_and_metrics_need_a_key(tmp_path: Path
 def test_open_mode_answers_only_loopback_host_names(tmp_path: Path) -> None:
     with live_server(tmp_path) as server:
         assert http("GET", f"{server.http}/healthz")[0] == 200
+        assert http("HEAD", f"{server.http}/healthz")[0] == 200  # load balancers' checks
         rebound = {"Host": "attacker.example"}  # a page that rebinds its name to 127.0.0.1
         assert http("GET", f"{server.http}/v1/rooms", headers=rebound)[0] == 400
 

@@ -256,6 +256,7 @@ def test_http_api_validates_and_guards(tmp_path: Path) -> None:
         assert body["table"]["cells"] > 0
         status, got = http("GET", f"{base}/v1/spaces/{sid}")
         assert status == 200 and len(got["boundary"]) == 4
+        assert isinstance(got["created"], float) and got["created"] > 1.7e9  # as in the list
         assert http("GET", f"{base}/v1/spaces/sp_missing")[0] == 404
         status, room = http("POST", f"{base}/v1/rooms", {"method": "magic"})
         assert status == 422 and "magic" in room["detail"]

@@ -115,9 +115,13 @@ def test_a_stale_compare_and_set_is_refused_and_the_winner_reaches_everyone(
             assert err["code"] == "props_conflict" and "version 1" in err["message"]
             current = await b.expect("props")
             assert current["values"]["door"] == "open" and current["version"] == 1
-            await b.send(type="set_props", props={"door": "shut", "score": None}, expect=1)
+            # "hinge" was never set and "door" changes: only "door" and "score" changed.
+            change = {"door": "shut", "score": None, "hinge": None}
+            await b.send(type="set_props", props=change, expect=1)
             for p in (a, b, c):
-                assert (await p.expect("props"))["values"] == {"door": "shut"}
+                props = await p.expect("props")
+                assert props["values"] == {"door": "shut"}
+                assert props["changed"] == {"door": "shut", "score": None}
             _, log = await ahttp("GET", f"{server.http}/v1/rooms/{rid}/events")
             versions = [
                 json.loads(e)["data"]["version"] for e in log.splitlines() if '"props"' in e
@@ -236,3 +240,28 @@ def test_nesting_too_deep_is_refused_before_it_can_break_the_log() -> None:
             assert "nests deeper than 32" in exc.message
         else:
             raise AssertionError("accepted")
+
+
+def test_a_head_is_a_unit_quaternion_and_the_hands_two_sides() -> None:
+    # Relayed to every other player as they are: a zero quaternion (or two left hands)
+    # would reach their avatars.
+    from server.errors import ProtocolError
+    from server.room.protocol import parse_client_message
+
+    at = {"x": 1.0, "y": 1.0, "heading": 0.0}
+    pose = {"type": "pose", "seq": 1, "physical": at, "virtual": at}
+    hand = {"position": [0, 1, 0], "orientation": [0, 0, 0, 1]}
+    ok = {**pose, "head": {"position": [0, 1.6, 0], "orientation": [0, 0.7071068, 0, 0.7071068]}}
+    parse_client_message(json.dumps(ok))
+    two = {**pose, "hands": [{**hand, "side": "left"}, {**hand, "side": "right"}]}
+    parse_client_message(json.dumps(two))
+    for bad, words in [
+        ({**pose, "head": {"position": [0, 1.6, 0], "orientation": [0, 0, 0, 0]}}, "norm is 0"),
+        ({**pose, "hands": [{**hand, "side": "left"}, {**hand, "side": "left"}]}, "same side"),
+    ]:
+        try:
+            parse_client_message(json.dumps(bad))
+        except ProtocolError as exc:
+            assert exc.code == "invalid_message" and words in exc.message, exc.message
+        else:
+            raise AssertionError(f"accepted {bad}")

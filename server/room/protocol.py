@@ -8,7 +8,7 @@ Client messages are parsed by one pydantic ``TypeAdapter`` over a union discrimi
 from __future__ import annotations
 
 import math
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any, Literal, Self
 
 import orjson
 from pydantic import (
@@ -20,6 +20,7 @@ from pydantic import (
     TypeAdapter,
     ValidationError,
     field_validator,
+    model_validator,
 )
 from pydantic_core import PydanticCustomError
 
@@ -80,6 +81,7 @@ class Pose2D(_Msg):
 
 
 _UNIT = Annotated[float, Field(ge=-1.0, le=1.0)]
+UNIT_TOLERANCE = 0.01  # how far from 1 a quaternion's norm may be (float32 rounding and more)
 
 
 class Head(_Msg):
@@ -88,6 +90,16 @@ class Head(_Msg):
 
     position: tuple[_COORD, _COORD, _COORD]
     orientation: tuple[_UNIT, _UNIT, _UNIT, _UNIT]
+
+    @model_validator(mode="after")
+    def _unit_orientation(self) -> Self:
+        # Relayed to every other player: a zero quaternion has no rotation to normalise to.
+        norm = math.sqrt(sum(q * q for q in self.orientation))
+        if abs(norm - 1.0) > UNIT_TOLERANCE:
+            raise ValueError(
+                f"orientation must be a unit quaternion [x, y, z, w]; its norm is {norm:.3g}"
+            )
+        return self
 
 
 class Hand(Head):
@@ -103,6 +115,12 @@ class Pose(_Msg):
     # The virtual head (and hands) in 3D, for the other players' avatars; optional.
     head: Head | None = None
     hands: Annotated[list[Hand], Field(max_length=2)] | None = None
+
+    @model_validator(mode="after")
+    def _one_hand_a_side(self) -> Self:
+        if self.hands is not None and len({h.side for h in self.hands}) < len(self.hands):
+            raise ValueError("hands has two of the same side")
+        return self
 
 
 class Target(_Msg):

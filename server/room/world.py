@@ -164,11 +164,24 @@ def on_set_props(room: RoomState, player: Player, change: SetProps, now: float) 
             ErrorCode.PROPS_TOO_LARGE,
             f"the properties would be {size} bytes of JSON; at most {MAX_PROPS}",
         )
+    # What changed: a key set to what it was, or removed that was never there, is not.
+    changed = {k: v for k, v in change.props.items() if _differs(room.props, k, v)}
     room.props = values
     room.props_version += 1
-    message = Props(version=room.props_version, values=values, changed=change.props, by=pid)
-    logged: dict[str, Any] = {"version": room.props_version, "changed": change.props}
+    message = Props(version=room.props_version, values=values, changed=changed, by=pid)
+    logged: dict[str, Any] = {"version": room.props_version, "changed": changed}
     return [Send(tuple(room.players), message), Log("props", pid, logged)]
+
+
+def _differs(props: dict[str, Any], key: str, value: Any) -> bool:
+    """Whether setting ``key`` to ``value`` (None: removing it) changes ``props``, compared
+    as JSON as the whole is."""
+    if value is None:
+        return key in props
+    if key not in props:
+        return True
+    sort = orjson.OPT_SORT_KEYS
+    return orjson.dumps(props[key], option=sort) != orjson.dumps(value, option=sort)
 
 
 def _current(room: RoomState) -> Props:

@@ -34,6 +34,12 @@ async def healthz(svc: ServiceDep) -> Health:
     return Health(rooms=len(svc.rooms), interrupted_at_start=svc.interrupted_at_start)
 
 
+@router.head("/healthz", include_in_schema=False)
+async def healthz_head() -> Response:
+    """The same check for HEAD, which many load balancers send: alive, no body."""
+    return Response(status_code=200)
+
+
 @router.get("/metrics")
 async def metrics(svc: ServiceDep, _: ReaderDep) -> Response:
     """Prometheus text exposition (rooms, players, messages, resets and their duration,

@@ -96,7 +96,9 @@ class SpaceOut(BaseModel):
     vertices: int
     obstacle_count: int
     table: TableInfo
-    created: Annotated[float | None, Field(description="seconds since the epoch (in lists)")] = None
+    created: Annotated[
+        float | None, Field(description="seconds since the epoch (null in an upload's reply)")
+    ] = None
 
 
 class SkeletonView(BaseModel):
@@ -220,7 +222,13 @@ async def get_space(space_id: str, svc: ServiceDep, _: ReaderDep) -> SpaceDetail
     if row is None:
         raise HTTPException(404, f"no space {space_id}")
     out = SpaceDetail.model_validate(
-        {"id": row["id"], "name": row["name"], **row["layout"], **row["info"]}
+        {
+            "id": row["id"],
+            "name": row["name"],
+            **row["layout"],
+            **row["info"],
+            "created": row["created"],
+        }
     )
     # Deleted meanwhile, or too costly to rebuild (an older format): the layout alone.
     with contextlib.suppress(RoomError, RdwError):
