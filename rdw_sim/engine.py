@@ -160,16 +160,19 @@ def _walk(b: Batch, m: Method, moving: BoolArray) -> None:
 
 
 def _new_waypoints_and_segments(b: Batch, m: Method, w: WalkStep) -> None:
-    for i, j in zip(*np.nonzero(w.reached), strict=True):
+    # Most steps neither reach a waypoint nor start a segment: asked first, cheaply.
+    reached = list(zip(*np.nonzero(w.reached), strict=True)) if w.reached.any() else []
+    for i, j in reached:
         b.new_target(int(i), int(j))
     if isinstance(m, PlanningMethod):
-        for i, j in zip(*np.nonzero(w.reached), strict=True):
+        for i, j in reached:
             b.rot_gain[i, j] = _rotation_gain(b, m.turn_start(b, int(i), int(j)))
-        k_hi = 1.0 / b.params.min_radius
-        for i, j in zip(*np.nonzero(w.started), strict=True):
-            kk, gg = m.segment_start(b, int(i), int(j))
-            b.kappa[i, j] = float(np.clip(kk, -k_hi, k_hi))
-            b.gain[i, j] = float(np.clip(gg, b.params.gain_t_min, b.params.gain_t_max))
+        if w.started.any():
+            k_hi = 1.0 / b.params.min_radius
+            for i, j in zip(*np.nonzero(w.started), strict=True):
+                kk, gg = m.segment_start(b, int(i), int(j))
+                b.kappa[i, j] = float(np.clip(kk, -k_hi, k_hi))
+                b.gain[i, j] = float(np.clip(gg, b.params.gain_t_min, b.params.gain_t_max))
 
 
 def _rotation_gain(b: Batch, g: float) -> float:

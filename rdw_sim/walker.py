@@ -104,14 +104,16 @@ def plan_step(
 ) -> WalkStep:
     """The users' own motion this step (``moving`` ones only); sets drifted walkers back to
     TURN in ``phase``. Apply the phase changes with :func:`finish_step` after moving."""
-    bearing = wrap(np.arctan2(ty - vy, tx - vx) - vh)
+    dx, dy = tx - vx, ty - vy
+    bearing = wrap(np.arctan2(dy, dx) - vh)
     # A walker that no longer faces its waypoint within 1 degree stops and turns again.
-    drifted = moving & (phase == WALK) & (np.abs(bearing) > FACING_TOLERANCE)
+    was_walking = moving & (phase == WALK)
+    drifted = was_walking & (np.abs(bearing) > FACING_TOLERANCE)
     phase[drifted] = TURN
     turning = moving & (phase == TURN)
     rot = np.where(turning, clip(bearing, -turn_rate * dt, turn_rate * dt), 0.0)
-    walking = moving & (phase == WALK)
-    to_go = np.hypot(tx - vx, ty - vy)
+    walking = was_walking & ~drifted
+    to_go = np.hypot(dx, dy)
     adv = np.where(walking, np.minimum(speed * dt, to_go), 0.0)
     return WalkStep(
         rot,
@@ -141,6 +143,15 @@ def move_on_arc(
     """The physical pose after ``s`` metres along an arc of signed ``curvature``."""
     bent = np.abs(curvature) > 1e-12
     h2 = ph + curvature * s
+    # Where every arc bends, or none does, one branch gives the same numbers as both.
+    if bent.all():
+        return (
+            px + (np.sin(h2) - np.sin(ph)) / curvature,
+            py + -(np.cos(h2) - np.cos(ph)) / curvature,
+            h2,
+        )
+    if not bent.any():
+        return px + s * np.cos(ph), py + s * np.sin(ph), h2
     safe_k = np.where(bent, curvature, 1.0)
     x = px + np.where(bent, (np.sin(h2) - np.sin(ph)) / safe_k, s * np.cos(ph))
     y = py + np.where(bent, -(np.cos(h2) - np.cos(ph)) / safe_k, s * np.sin(ph))
