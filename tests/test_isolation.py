@@ -338,3 +338,15 @@ def test_tables_for_a_rooms_own_parameters_go_when_no_room_uses_them(tmp_path: P
             assert stored() == 0 and len(server.service.tables) == 1
 
         run(scenario, 30)
+
+
+def test_stored_spaces_have_a_quota(tmp_path: Path) -> None:
+    square = {"boundary": [[0, 0], [3, 0], [3, 3], [0, 3]]}
+    with live_server(tmp_path, max_spaces=2) as server:
+        base = server.http
+        first, _ = (http("POST", f"{base}/v1/spaces", square)[1] for _ in range(2))
+        status, body = http("POST", f"{base}/v1/spaces", square)
+        assert status == 429 and body["code"] == "quota_exceeded", body
+        assert "max_spaces 2" in body["detail"]
+        assert http("DELETE", f"{base}/v1/spaces/{first['id']}")[0] == 204
+        assert http("POST", f"{base}/v1/spaces", square)[0] == 201  # room made again

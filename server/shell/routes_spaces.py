@@ -154,6 +154,16 @@ def refused(exc: BuildRefusedError) -> HTTPException:
 
 @router.post("", status_code=201)
 async def create_space(layout: LayoutIn, svc: ServiceDep, _: WriterDep) -> SpaceOut:
+    # Each upload is a row (and its table) for good: without a bound, one client could
+    # fill the disk with them.
+    stored_already = await asyncio.to_thread(svc.store.space_count)
+    if stored_already >= svc.settings.max_spaces:
+        raise ApiError(
+            429,
+            f"the service already stores {stored_already} spaces (max_spaces "
+            f"{svc.settings.max_spaces}); delete some first",
+            "quota_exceeded",
+        )
     params = ControllerParams()
     space = await _space(layout, params)
     t0 = time.perf_counter()

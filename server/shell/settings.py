@@ -39,6 +39,7 @@ class Settings(BaseSettings):
     max_rooms: int = _f(256, "live rooms at most", ge=1)
     max_rooms_per_key: int = _f(64, "live rooms per API key at most", ge=1)
     max_spectators: int = _f(8, "spectators per room at most", ge=0)
+    max_spaces: int = _f(10_000, "stored spaces at most", ge=1)
     max_body: int = _f(2 * 1024 * 1024, "request body limit, bytes", ge=1024)
     seat_ttl: float = _f(15.0, "seconds a seat token stays valid", gt=0)
     hello_timeout: float = _f(5.0, "seconds for a socket's hello", gt=0)

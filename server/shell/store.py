@@ -240,6 +240,10 @@ class Store:
             for r in rows
         ]
 
+    def space_count(self) -> int:
+        with self._read() as conn:
+            return int(conn.execute("SELECT COUNT(*) FROM spaces").fetchone()[0])
+
     def space(self, space_id: str) -> dict[str, Any] | None:
         with self._read() as conn:
             r = conn.execute("SELECT * FROM spaces WHERE id = ?", (space_id,)).fetchone()
