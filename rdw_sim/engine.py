@@ -29,6 +29,7 @@ from rdw_sim.walker import (
     move_on_arc,
     move_virtual,
     plan_step,
+    some,
     turn_toward,
 )
 
@@ -98,7 +99,7 @@ class Simulation:
     @property
     def done(self) -> bool:
         """Every trial has finished, or the time limit is up."""
-        return not self.batch.live.any() or self.steps >= self.max_steps
+        return not some(self.batch.live) or self.steps >= self.max_steps
 
     def step(self) -> None:
         b, m = self.batch, self.method
@@ -108,7 +109,7 @@ class Simulation:
         _start_common_resets(b, m, moving)
         _turn_for_resets(b, m)
         finished = b.live & ~b.in_reset & (b.virtual > self.config.distance).all(axis=1)
-        if finished.any():
+        if some(finished):
             b.live[finished] = False
             b.end_time[finished] = self.steps * self.config.dt
 
@@ -161,13 +162,13 @@ def _walk(b: Batch, m: Method, moving: BoolArray) -> None:
 
 def _new_waypoints_and_segments(b: Batch, m: Method, w: WalkStep) -> None:
     # Most steps neither reach a waypoint nor start a segment: asked first, cheaply.
-    reached = list(zip(*np.nonzero(w.reached), strict=True)) if w.reached.any() else []
+    reached = list(zip(*np.nonzero(w.reached), strict=True)) if some(w.reached) else []
     for i, j in reached:
         b.new_target(int(i), int(j))
     if isinstance(m, PlanningMethod):
         for i, j in reached:
             b.rot_gain[i, j] = _rotation_gain(b, m.turn_start(b, int(i), int(j)))
-        if w.started.any():
+        if some(w.started):
             k_hi = 1.0 / b.params.min_radius
             for i, j in zip(*np.nonzero(w.started), strict=True):
                 kk, gg = m.segment_start(b, int(i), int(j))
@@ -201,7 +202,7 @@ def _start_common_resets(b: Batch, m: Method, moving: BoolArray) -> None:
     """A trial in which any moving user is due starts a common reset for all its users."""
     due = _due(b) & moving
     trial_due = due.any(axis=1) & ~b.in_reset & b.live
-    if not trial_due.any():
+    if not some(trial_due):
         return
     ts = np.flatnonzero(trial_due).astype(np.intp)
     b.due = due
@@ -243,14 +244,14 @@ def _turn_where_not_due(b: Batch, ts: IndexArray) -> None:
 def _turn_for_resets(b: Batch, m: Method) -> None:
     """Resetting users turn in place; a trial resumes when all of its users are done."""
     resetting = b.phase == RESET_TURN
-    if not resetting.any():
+    if not some(resetting):
         return
     max_turn = b.config.turn_rate * b.config.dt
     turned, left = turn_toward(b.ph, b.reset_heading, max_turn)
     b.ph = np.where(resetting, turned, b.ph)
     b.phase[resetting & (np.abs(left) <= 1e-9)] = RESET_WAIT
     over = b.in_reset & (b.phase == RESET_WAIT).all(axis=1)
-    if not over.any():
+    if not some(over):
         return
     ts = np.nonzero(over)[0]
     # The authors' SeparateSpace_Resetter folds a pending own turn into the reset: a user
@@ -259,7 +260,7 @@ def _turn_for_resets(b: Batch, m: Method) -> None:
     # every method alike, so none is charged a turn the others skip (OpenRDW2's
     # R2G_Resetter, which the baselines use there, leaves the turn to finish after it).
     turning = b.saved_phase[ts] == TURN
-    if turning.any():
+    if some(turning):
         tt, jj = ts[np.nonzero(turning)[0]], np.nonzero(turning)[1]
         b.vh[tt, jj] = np.arctan2(b.ty[tt, jj] - b.vy[tt, jj], b.tx[tt, jj] - b.vx[tt, jj])
         b.rot_gain[tt, jj] = 1.0

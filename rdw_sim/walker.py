@@ -43,6 +43,12 @@ def clip(value: FloatArray, lo: float, hi: float) -> FloatArray:
     return np.asarray(np.minimum(np.maximum(value, lo), hi))
 
 
+def some(mask: BoolArray) -> bool:
+    """``mask.any()``, at a third of its cost on the small arrays of a single trial (the
+    method goes through Python; ``count_nonzero`` does not)."""
+    return bool(np.count_nonzero(mask))
+
+
 def random_turn_target(
     rng: np.random.Generator, x: float, y: float, heading: float
 ) -> tuple[float, float]:
@@ -144,13 +150,13 @@ def move_on_arc(
     bent = np.abs(curvature) > 1e-12
     h2 = ph + curvature * s
     # Where every arc bends, or none does, one branch gives the same numbers as both.
-    if bent.all():
+    if np.count_nonzero(bent) == bent.size:
         return (
             px + (np.sin(h2) - np.sin(ph)) / curvature,
             py + -(np.cos(h2) - np.cos(ph)) / curvature,
             h2,
         )
-    if not bent.any():
+    if not some(bent):
         return px + s * np.cos(ph), py + s * np.sin(ph), h2
     safe_k = np.where(bent, curvature, 1.0)
     x = px + np.where(bent, (np.sin(h2) - np.sin(ph)) / safe_k, s * np.cos(ph))
