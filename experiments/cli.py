@@ -18,6 +18,7 @@ from rdw_core.errors import RdwError
 from rdw_core.params import ControllerParams
 from rdw_sim import METHODS, SimConfig
 from rdw_sim.batch import fitting_dt
+from rdw_sim.errors import InvalidSetupError
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -114,6 +115,12 @@ def run(args: argparse.Namespace) -> int:
             f"{', '.join(map(str, counts))} users",
             file=sys.stderr,
         )
+        return 2
+    try:  # distance, dt and speeds named as the simulator checks them
+        dt = SimConfig().dt if args.dt is None else args.dt
+        SimConfig(distance=args.distance, dt=dt, speeds=speeds)
+    except InvalidSetupError as exc:
+        print(f"fairwalk sim: {exc}", file=sys.stderr)
         return 2
     dt = args.dt
     top = max(speeds) if speeds else SimConfig().speed

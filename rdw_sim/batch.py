@@ -32,6 +32,22 @@ class SimConfig:
     turn_rate: float = math.pi / 2
     max_time: float = 7200.0  # simulated seconds before a trial is cut off
 
+    def __post_init__(self) -> None:
+        for name in ("dt", "speed", "turn_rate", "distance", "max_time"):
+            value = getattr(self, name)
+            # distance and max_time may be infinite: an episode that never ends by itself
+            # (the SRL environment's).
+            finite = name not in ("distance", "max_time")
+            if not (isinstance(value, int | float) and value > 0) or (
+                finite and not math.isfinite(value)
+            ):
+                kind = "a finite number" if finite else "a number"
+                raise InvalidSetupError(f"{name}={value!r} must be {kind} above 0")
+        if self.speeds is not None and not all(
+            isinstance(v, int | float) and math.isfinite(v) and v > 0 for v in self.speeds
+        ):
+            raise InvalidSetupError(f"speeds={self.speeds!r} must all be finite and above 0")
+
 
 # The longest step, as a share of the reset buffer, that a simulation takes.
 STEP_SHARE = 0.9

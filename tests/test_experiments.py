@@ -23,6 +23,8 @@ from experiments.sweep import JobResult
 from rdw_core.space import PhysicalSpace
 from rdw_sim import TrialResult
 
+LAYOUTS = Path(__file__).resolve().parent.parent / "experiments" / "layouts"
+
 SQUARE = PhysicalSpace.rectangle(5, 5, name="5 x 5 m")
 
 
@@ -152,3 +154,28 @@ def test_sim_takes_controller_params_a_buffer_and_per_user_speeds(tmp_path: Path
     assert settings["params"]["k"] == 6 and settings["dt"] == 0.05
     assert "reset buffer 0.2 m" in (out / "report.md").read_text()
     assert main([*argv[:-2], "--speeds", "1.0", "--out", str(out)]) == 2  # 1 speed, 2 users
+
+
+def test_sim_names_a_distance_step_or_speed_that_cannot_run(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # A negative distance ran no trial and reported 0 resets; speeds of 0 ended in a
+    # ZeroDivisionError traceback; a step of 0 was said to cross the buffer.
+    from fairwalk.cli import main
+    from rdw_sim import SimConfig
+    from rdw_sim.errors import InvalidSetupError
+
+    rooms = [str(LAYOUTS / "c1_1.json"), str(LAYOUTS / "c1_2.json")]
+    for extra, named in [
+        (["--distance", "-5"], "distance=-5.0 must be a number above 0"),
+        (["--dt", "0"], "dt=0.0 must be a finite number above 0"),
+        (["--speeds", "0", "1"], "speeds=(0.0, 1.0) must all be finite and above 0"),
+        (["--distance", "nan"], "distance=nan"),
+    ]:
+        argv = ["sim", "--spaces", *rooms, "--method", "none", "--trials", "1", *extra,
+                "--out", str(tmp_path)]  # fmt: skip
+        assert main(argv) == 2
+        err = capsys.readouterr().err
+        assert named in err and "Traceback" not in err, err
+    with pytest.raises(InvalidSetupError, match="turn_rate"):
+        SimConfig(turn_rate=0.0)
