@@ -116,13 +116,12 @@ def run(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
         return 2
+    dt = args.dt
     try:  # distance, dt and speeds named as the simulator checks them
-        dt = SimConfig().dt if args.dt is None else args.dt
-        SimConfig(distance=args.distance, dt=dt, speeds=speeds)
+        SimConfig(distance=args.distance, dt=SimConfig().dt if dt is None else dt, speeds=speeds)
     except InvalidSetupError as exc:
         print(f"fairwalk sim: {exc}", file=sys.stderr)
         return 2
-    dt = args.dt
     top = max(speeds) if speeds else SimConfig().speed
     if dt is None:
         dt = fitting_dt(params.buffer, top, params.gain_t_min, SimConfig().dt)

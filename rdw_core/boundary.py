@@ -257,7 +257,9 @@ class Clearance:
         """The heading from ``(x, y)`` straight to the nearest point clear of every wall by
         the buffer: the way back in for someone outside the room, or with no path that is
         not due at once (every walk zero long, so the longest says nothing)."""
-        core = self.core() if not self.core().is_empty else self.region
+        core = self.core()
+        if core.is_empty:
+            core = self.region
         here = shapely.Point(x, y)
         _, there = shapely.ops.nearest_points(here, core)
         if there.distance(here) <= 1e-9:  # clear already: face the middle of the free floor

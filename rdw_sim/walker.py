@@ -21,6 +21,7 @@ import numpy.typing as npt
 
 from rdw_core.boundary import Clearance
 from rdw_core.params import FloatArray
+from rdw_core.tolerances import TINY_CURVATURE
 from rdw_sim.errors import InvalidSetupError
 
 BoolArray = npt.NDArray[np.bool_]
@@ -147,7 +148,7 @@ def move_on_arc(
     px: FloatArray, py: FloatArray, ph: FloatArray, s: FloatArray, curvature: FloatArray
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
     """The physical pose after ``s`` metres along an arc of signed ``curvature``."""
-    bent = np.abs(curvature) > 1e-12
+    bent = np.abs(curvature) > TINY_CURVATURE
     h2 = ph + curvature * s
     # Where every arc bends, or none does, one branch gives the same numbers as both.
     if np.count_nonzero(bent) == bent.size:
@@ -233,7 +234,7 @@ class Walker:
         s = adv / translation_gain
         ph = self.ph
         h2 = ph + curvature * s
-        if abs(curvature) > 1e-12:
+        if abs(curvature) > TINY_CURVATURE:
             self.px += (math.sin(h2) - math.sin(ph)) / curvature
             self.py += -(math.cos(h2) - math.cos(ph)) / curvature
         else:
