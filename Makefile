@@ -35,13 +35,13 @@ $(BIN)/uv: $(VENV)/bin/python
 
 # The service alone needs only the package; the checks add the dev, experiment and cluster
 # extras.
-$(RUN_STAMP): pyproject.toml $(BIN)/uv
-	$(UV) pip install --python $(BIN)/python -e .
+$(RUN_STAMP): pyproject.toml constraints.txt $(BIN)/uv
+	$(UV) pip install --python $(BIN)/python -c constraints.txt -e .
 	$(COMPILE_KERNEL)
 	touch $(RUN_STAMP)
 
-$(TEST_STAMP): pyproject.toml $(BIN)/uv
-	$(UV) pip install --python $(BIN)/python -e '.[dev,experiments,cluster]'
+$(TEST_STAMP): pyproject.toml constraints.txt $(BIN)/uv
+	$(UV) pip install --python $(BIN)/python -c constraints.txt -e '.[dev,experiments,cluster]'
 	rm -f $(WARM)
 	touch $(TEST_STAMP) $(RUN_STAMP)
 

@@ -3,14 +3,14 @@
 # Pinned base: a rebuild next year gets the same Python and Debian.
 FROM python:3.11.11-slim-bookworm
 WORKDIR /app
-COPY pyproject.toml README.md ./
+COPY pyproject.toml README.md constraints.txt ./
 COPY fairwalk ./fairwalk
 COPY rdw_core ./rdw_core
 COPY rdw_sim ./rdw_sim
 COPY experiments ./experiments
 COPY server ./server
 COPY clients ./clients
-RUN pip install --no-cache-dir ".[cluster]" \
+RUN pip install --no-cache-dir -c constraints.txt ".[cluster]" \
     && useradd --system --uid 10001 --home-dir /data fairwalk \
     && mkdir -p /data && chown fairwalk /data
 USER fairwalk

@@ -104,7 +104,7 @@ def nodes(redis_url: str, tmp_path: Path) -> Iterator[tuple[Node, Node]]:
         # Both in the directory before the test begins: on a loaded machine a process's
         # port can open a moment before the other sees its entry (and a process that died
         # at start, its port taken between free_port and its bind, is named here).
-        deadline = time.monotonic() + 10
+        deadline = time.monotonic() + 30
         while True:
             for node in (a, b):
                 assert node.proc.poll() is None, f"{node.url}: exited {node.proc.returncode}"
@@ -252,7 +252,7 @@ def test_serve_workers_starts_one_cluster_of_processes_and_stops_them(
     try:
         wait_for_port(port, proc, "fairwalk serve --workers 2")
         wait_for_port(port + 1, proc, "its second process")
-        deadline = time.monotonic() + 10
+        deadline = time.monotonic() + 30
         while True:
             status, view = request("GET", f"http://127.0.0.1:{port}/v1/cluster")
             ids = {n["node_id"] for n in view.get("nodes", [])} if status == 200 else set()

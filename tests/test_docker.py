@@ -93,7 +93,7 @@ def test_the_image_file_set_builds_and_serves(tmp_path: Path) -> None:
     cmd = [sys.executable, "-m", "fairwalk", "serve", "--port", str(port), "--data-dir", "d"]
     proc = subprocess.Popen(cmd, cwd=run_dir, env=env, stdout=subprocess.DEVNULL)
     try:
-        deadline = time.monotonic() + 20
+        deadline = time.monotonic() + 60
         while True:
             try:
                 with urllib.request.urlopen(f"http://127.0.0.1:{port}/healthz", timeout=1) as r:

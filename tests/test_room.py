@@ -106,7 +106,8 @@ class Harness:
         return [m["type"] for m in self.inbox.get(pid, [])]
 
     def last(self, pid: str, kind: str) -> dict[str, Any]:
-        return next(m for m in reversed(self.inbox[pid]) if m["type"] == kind)
+        found: dict[str, Any] = next(m for m in reversed(self.inbox[pid]) if m["type"] == kind)
+        return found
 
 
 def walk_into_wall(h: Harness, pid: str = "a") -> None:
