@@ -36,6 +36,9 @@ COS_VERTEX_RULE = math.cos(math.radians(VERTEX_RULE_DEG))
 # heading_not_due's search: 5 degree steps either way, round to the back.
 NOT_DUE_STEP = math.pi / 36
 NOT_DUE_STEPS = 36
+# Up to this many edges the one-pose checks run in plain Python; beyond, numpy and shapely
+# win over the loop.
+ONE_POSE_EDGES = 256
 
 # Where padding sits: a unit edge and a corner this far out are never near a user, since
 # valid rooms lie within rdw_core.space.MAX_COORD (1e4 m) of the origin.
@@ -160,6 +163,7 @@ class Clearance:
         "_core",
         "_deepest",
         "_edge_rows",
+        "_end_rows",
         "_rule_rows",
         "buffer",
         "edge_a",
@@ -200,6 +204,12 @@ class Clearance:
             )
         ]  # fmt: skip
         self._rule_rows = [(float(v[0]), float(v[1])) for v in self.rule_vertices]
+        # Each edge's two ends as the rings give them (start + vector can miss the end by
+        # an ulp, and the one-point test must see a vertex as the same point both times).
+        self._end_rows = [
+            (float(a[0]), float(a[1]), float(b[0]), float(b[1]))
+            for a, b in zip(corners.pts, corners.next_pts, strict=True)
+        ]
         self._core: Polygon | MultiPolygon | None = None  # built on first need (core)
         self._deepest: tuple[float, float, float] | None = None  # likewise (deepest)
 
@@ -216,6 +226,28 @@ class Clearance:
     def inside(self, x: FloatArray | float, y: FloatArray | float) -> Any:
         """Boolean array: the points lie in the walkable region (boundary included)."""
         return shapely.intersects_xy(self.region, x, y)
+
+    def inside_one(self, x: float, y: float) -> bool:
+        """:meth:`inside` for one point, in plain Python: shapely's per-call overhead is
+        most of a pose's check in a room of a few dozen edges. Crossings of a ray toward
+        +x over every ring (even-odd, so holes and separate parts count right); a point
+        on an edge, or on the line of one it straddles, is inside, as the boundary is."""
+        if len(self._edge_rows) > ONE_POSE_EDGES:
+            return bool(shapely.intersects_xy(self.region, x, y))
+        crossings = False
+        for ax, ay, bx, by in self._end_rows:
+            if ay == y and ax == x:
+                return True  # a vertex (a highest one straddles nothing)
+            if (ay > y) != (by > y):  # straddles the ray's line (half-open: each vertex once)
+                # Where the edge crosses that line, against x: the sign of a cross product.
+                side = (bx - ax) * (y - ay) - (by - ay) * (x - ax)
+                if side == 0.0:
+                    return True
+                if (side > 0.0) == (by > ay):
+                    crossings = not crossings
+            elif ay == y == by and min(ax, bx) <= x <= max(ax, bx):
+                return True  # on a horizontal edge
+        return crossings
 
     def deepest(self) -> float:
         """How far from every wall the point farthest from them lies: the radius of the
@@ -283,7 +315,7 @@ class Clearance:
         """:meth:`reset_due` for one pose, in plain Python: numpy's per-call overhead
         dominates for a single pose and a few dozen edges. ``inside``, when the caller
         has already tested the point, saves a second test."""
-        if len(self._edge_rows) > 256:
+        if len(self._edge_rows) > ONE_POSE_EDGES:
             return bool(self.reset_due(np.array([x]), np.array([y]), np.array([heading]))[0])
         b = self.buffer
         hx, hy = math.cos(heading), math.sin(heading)
@@ -299,7 +331,7 @@ class Clearance:
             r = math.sqrt(vx * vx + vy * vy)
             if r <= b and (vx * hx + vy * hy) / max(r, 1e-12) > COS_VERTEX_RULE:
                 return True
-        return not (bool(self.inside(x, y)) if inside is None else inside)
+        return not (self.inside_one(x, y) if inside is None else inside)
 
 
 class _Corners:
@@ -320,8 +352,9 @@ class _Corners:
             prev_index.append(offset + (np.arange(n) - 1) % n)
             offset += n
         self.pts = np.concatenate(pts, axis=0)
+        self.next_pts = np.concatenate(nxt, axis=0)
         self.d_in = self.pts - np.concatenate(prv, axis=0)
-        self.d_out = np.concatenate(nxt, axis=0) - self.pts
+        self.d_out = self.next_pts - self.pts
         self.prev = np.concatenate(prev_index)
         turn = self.d_in[:, 0] * self.d_out[:, 1] - self.d_in[:, 1] * self.d_out[:, 0]
         self.reflex = turn < -1e-12

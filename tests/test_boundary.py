@@ -113,3 +113,30 @@ def test_the_heading_not_due_is_the_nearest_one_clear_of_the_rule() -> None:
     assert not c.reset_due(np.array([0.2]), np.array([0.2]), np.array([h]))[0]
     # Outside the room every heading is due: the way back in.
     assert c.heading_not_due(-1.0, 2.0, math.pi) == pytest.approx(0.0, abs=1e-9)
+
+
+def test_the_one_point_test_agrees_with_shapely_on_and_off_the_walls() -> None:
+    """``inside_one`` (plain Python) against shapely's ``intersects_xy``: random points in
+    and around every room (holes included, and a room in two parts), and points on the
+    walls, which count as inside: every vertex, and a point on every axis-aligned edge."""
+    from shapely.geometry import MultiPolygon, Polygon
+
+    two_parts = Clearance(
+        MultiPolygon(
+            [Polygon([(0, 0), (2, 0), (2, 2), (0, 2)]), Polygon([(3, 0), (5, 1), (3, 2)])]
+        ),
+        B,
+    )
+    rng = np.random.Generator(np.random.PCG64(7))
+    for c in [*CLEARANCES, two_parts]:
+        minx, miny, maxx, maxy = c.region.bounds
+        x = rng.uniform(minx - 0.3, maxx + 0.3, 2000)
+        y = rng.uniform(miny - 0.3, maxy + 0.3, 2000)
+        # Every vertex, and a point on every axis-aligned edge (exactly on it in floats).
+        u = rng.uniform(0, 1, len(c.edge_a))
+        on = c.edge_a + u[:, None] * c.edge_d * (np.abs(c.edge_d).min(axis=1) == 0)[:, None]
+        x = np.concatenate([x, c.edge_a[:, 0], on[:, 0]])
+        y = np.concatenate([y, c.edge_a[:, 1], on[:, 1]])
+        want = c.inside(x, y).tolist()
+        assert [c.inside_one(float(a), float(b)) for a, b in zip(x, y, strict=True)] == want
+        assert 0 < sum(want) < len(want)

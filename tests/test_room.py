@@ -369,6 +369,10 @@ def test_frames_of_the_wrong_type_are_refused_not_converted(
         '{"type": "event", "name": "x", "data": [NaN]}',
         '{"type": "set_props", "props": {"x": Infinity}}',
         '{"type": "event", "name": "x", "data": 1e400}',
+        # Not JSON, even where the server would ignore the field (a pose is parsed once,
+        # by pydantic, unless it spells NaN or Infinity out).
+        '{"type": "ping", "t": 1.0, "extra": NaN}',
+        '{"type": "ping", "t": 1.0, "extra": -Infinity}',
     ],
 )
 def test_nan_and_the_infinities_are_not_json_even_inside_relayed_data(frame: str) -> None:

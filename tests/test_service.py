@@ -356,6 +356,8 @@ def test_metrics_parse_as_prometheus_text_and_time_the_resets(srv: LiveServer) -
         resets = [await p.expect("reset") for p in (a, b, c)]
         await asyncio.gather(*(p.finish_reset(r) for p, r in zip((a, b, c), resets, strict=True)))
         await a.expect("resume")
+        # Counted before the scrape: world snapshots go on arriving while it runs.
+        read = sum(m["type"] != "error" for p in (a, b, c) for m in p.received)
         _, text = await ahttp("GET", f"{srv.http}/metrics")
         families = {f.name: f for f in text_string_to_metric_families(text)}
         samples = {s.name: s.value for f in families.values() for s in f.samples if not s.labels}
@@ -364,6 +366,12 @@ def test_metrics_parse_as_prometheus_text_and_time_the_resets(srv: LiveServer) -
         assert 0.3 < samples["fairwalk_reset_duration_seconds_sum"] < 5.0
         assert "fairwalk_event_loop_lag_seconds" in families
         assert families["fairwalk_decision_seconds"].type == "histogram"
+        # The per-message counters (plain ints read when scraped): every pose is counted,
+        # and every frame the players had read was counted as it was sent (errors have
+        # their own counter).
+        assert families["fairwalk_messages_in"].type == "counter"
+        assert samples["fairwalk_messages_in_total"] >= sum(p.seq for p in (a, b, c)) > 0
+        assert samples["fairwalk_messages_out_total"] >= read > 0
 
     run(scenario, 30)
 

@@ -33,7 +33,7 @@ def on_pose(room: RoomState, player: Player, pose: Pose, now: float) -> list[Eff
     px, py, ph = pose.physical.x, pose.physical.y, pose.physical.heading
     space = player.table.space
     clearance = space.clearance(room.params.buffer)
-    inside = bool(clearance.inside(px, py))
+    inside = clearance.inside_one(px, py)
     if not inside:
         gap = shapely.distance(space.walkable, shapely.Point(px, py))
         if gap > room.config.pose_tolerance:

@@ -7,6 +7,7 @@ Client messages are parsed by one pydantic ``TypeAdapter`` over a union discrimi
 
 from __future__ import annotations
 
+import contextlib
 import math
 from typing import Annotated, Any, Literal, Self
 
@@ -116,11 +117,13 @@ class Pose(_Msg):
     head: Head | None = None
     hands: Annotated[list[Hand], Field(max_length=2)] | None = None
 
-    @model_validator(mode="after")
-    def _one_hand_a_side(self) -> Self:
-        if self.hands is not None and len({h.side for h in self.hands}) < len(self.hands):
+    # A field validator runs only for a pose that has hands (most have none).
+    @field_validator("hands")
+    @classmethod
+    def _one_hand_a_side(cls, hands: list[Hand] | None) -> list[Hand] | None:
+        if hands is not None and len({h.side for h in hands}) < len(hands):
             raise ValueError("hands has two of the same side")
-        return self
+        return hands
 
 
 class Target(_Msg):
@@ -232,11 +235,19 @@ def parse_client_message(raw: str | bytes) -> ClientMessage:
     """Parse one frame; raises :class:`ProtocolError` naming what is wrong."""
     if isinstance(raw, bytes):
         raise ProtocolError(ErrorCode.BINARY_FRAME, "frames are JSON text, not binary")
-    # orjson first: it refuses NaN and the infinities, which are not JSON (pydantic's own
-    # parser takes them, and inside event data or props they would then be relayed as
-    # null). Then strict validation: a number sent as a string, or a boolean for a number,
-    # is the wrong type, not something to convert (JSON's arrays still fill the tuples:
-    # strict JSON mode allows it).
+    # Strict validation: a number sent as a string, or a boolean for a number, is the
+    # wrong type, not something to convert (JSON's arrays still fill the tuples: strict
+    # JSON mode allows it). pydantic's parser takes NaN and the infinities (and 1e400),
+    # which are not JSON: the typed fields refuse them (allow_inf_nan), but inside event
+    # data or props they would be relayed as null. So orjson, which refuses them, parses
+    # those messages first, and any frame that spells NaN or Infinity out or is not ASCII;
+    # a pose is parsed once. (A number out of range in a field the server ignores is
+    # ignored with it.)
+    if raw.isascii() and "NaN" not in raw and "Infinity" not in raw:
+        with contextlib.suppress(ValidationError):
+            message = CLIENT_MESSAGE.validate_json(raw, strict=True)
+            if not isinstance(message, Event | SetProps):
+                return message
     try:
         data = orjson.loads(raw)
     except orjson.JSONDecodeError as exc:

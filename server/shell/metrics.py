@@ -3,22 +3,36 @@ services in one process, as in the tests, keep their own counts)."""
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 
 from prometheus_client import CollectorRegistry, Counter, Gauge, Histogram, generate_latest
+from prometheus_client.core import CounterMetricFamily
+from prometheus_client.registry import Collector
 
 _FAST = (0.001, 0.0025, 0.005, 0.01, 0.025, 0.05, 0.1, 0.25, 1.0)
+
+
+class Tally(Collector):
+    """A counter for the per-message paths, bumped as a plain int by the event loop's
+    thread alone and read when scraped: prometheus_client's ``Counter.inc`` takes a lock
+    each time (1.5 us here, a tenth of parsing the pose it counts)."""
+
+    def __init__(self, name: str, doc: str, registry: CollectorRegistry) -> None:
+        self.name, self.doc, self.count = name, doc, 0
+        registry.register(self)
+
+    def inc(self) -> None:
+        self.count += 1
+
+    def collect(self) -> Iterator[CounterMetricFamily]:
+        yield CounterMetricFamily(self.name, self.doc, value=self.count)
 
 
 class Metrics:
     def __init__(self) -> None:
         r = self.registry = CollectorRegistry()
-        self.messages_in = Counter(
-            "fairwalk_messages_in", "Messages received from players.", registry=r
-        )
-        self.messages_out = Counter(
-            "fairwalk_messages_out", "Messages sent to players.", registry=r
-        )
+        self.messages_in = Tally("fairwalk_messages_in", "Messages received from players.", r)
+        self.messages_out = Tally("fairwalk_messages_out", "Messages sent to players.", r)
         self.errors_sent = Counter(
             "fairwalk_errors_sent", "Error messages sent to players.", registry=r
         )

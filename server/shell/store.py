@@ -9,12 +9,14 @@ connection in the calling thread (WAL lets them run beside the writer).
 
 from __future__ import annotations
 
+import contextlib
 import os
 import queue
 import secrets
 import sqlite3
 import threading
 import time
+from collections import deque
 from collections.abc import Callable, Iterator
 from concurrent.futures import Future
 from pathlib import Path
@@ -64,6 +66,8 @@ class Store:
         path.parent.mkdir(parents=True, exist_ok=True)
         self._commit_interval = commit_interval
         self._queue: queue.Queue[Any] = queue.Queue()
+        self._events: deque[tuple[str, int, float, str, str | None, str]] = deque()
+        self._events_queued = False
         conn = self._connect()
         conn.executescript(SCHEMA)
         conn.commit()
@@ -130,15 +134,23 @@ class Store:
     def append_events(
         self, rows: list[tuple[str, int, float, str, str | None, dict[str, Any]]]
     ) -> None:
-        encoded = [(r, s, t, k, p, orjson.dumps(d).decode()) for r, s, t, k, p, d in rows]
-        self._queue.put(
-            (
-                lambda conn: conn.executemany(
-                    "INSERT OR REPLACE INTO events VALUES (?, ?, ?, ?, ?, ?)", encoded
-                ),
-                None,
-            )
-        )
+        # Encoded now, so a caller's later change to ``data`` cannot reach the log. The rows
+        # wait in a deque that one queued write drains: a pose log costs an append, not a
+        # hand-off to the writer thread each (its lock and wake-up were a tenth of a busy
+        # server's time).
+        self._events.extend((r, s, t, k, p, orjson.dumps(d).decode()) for r, s, t, k, p, d in rows)
+        if not self._events_queued:
+            self._events_queued = True
+            self._queue.put((self._write_events, None))
+
+    def _write_events(self, conn: sqlite3.Connection) -> None:
+        # Cleared before draining: a row appended after the last pop queues its own write.
+        self._events_queued = False
+        rows = []
+        with contextlib.suppress(IndexError):
+            while True:
+                rows.append(self._events.popleft())
+        conn.executemany("INSERT OR REPLACE INTO events VALUES (?, ?, ?, ?, ?, ?)", rows)
 
     def put_space(
         self,
