@@ -39,6 +39,8 @@ NOT_DUE_STEPS = 36
 # Up to this many edges the one-pose checks run in plain Python; beyond, numpy and shapely
 # win over the loop.
 ONE_POSE_EDGES = 256
+# Shewchuk's bound on the rounding error of a 2D orientation's sign: (3 + 16 eps) eps.
+ORIENTATION_ERROR = (3.0 + 16.0 * 2.0**-53) * 2.0**-53
 
 # Where padding sits: a unit edge and a corner this far out are never near a user, since
 # valid rooms lie within rdw_core.space.MAX_COORD (1e4 m) of the origin.
@@ -240,9 +242,12 @@ class Clearance:
                 return True  # a vertex (a highest one straddles nothing)
             if (ay > y) != (by > y):  # straddles the ray's line (half-open: each vertex once)
                 # Where the edge crosses that line, against x: the sign of a cross product.
-                side = (bx - ax) * (y - ay) - (by - ay) * (x - ax)
-                if side == 0.0:
-                    return True
+                left, right = (bx - ax) * (y - ay), (by - ay) * (x - ax)
+                side = left - right
+                if abs(side) <= ORIENTATION_ERROR * (abs(left) + abs(right)):
+                    # Within rounding of the edge's line (Shewchuk's error bound): the sign
+                    # is not to be trusted, and shapely's exact predicate decides.
+                    return bool(shapely.intersects_xy(self.region, x, y))
                 if (side > 0.0) == (by > ay):
                     crossings = not crossings
             elif ay == y == by and min(ax, bx) <= x <= max(ax, bx):

@@ -140,3 +140,24 @@ def test_the_one_point_test_agrees_with_shapely_on_and_off_the_walls() -> None:
         want = c.inside(x, y).tolist()
         assert [c.inside_one(float(a), float(b)) for a, b in zip(x, y, strict=True)] == want
         assert 0 < sum(want) < len(want)
+
+
+def test_the_one_point_test_agrees_with_shapely_within_rounding_of_a_slanted_wall() -> None:
+    """Points computed onto slanted walls (``a + t (b - a)``) lie within an ulp of them,
+    either side: there the cross product's sign is not to be trusted, and shapely's exact
+    predicate decides, so the two still agree (a reviewer found 169 of 1,200 points on a
+    star room's walls decided differently before)."""
+    from tests.spaces import star
+
+    rng = np.random.Generator(np.random.PCG64(3))
+    for space in (star(), disc(3.0, 64), irregular()):
+        c = space.clearance(0.2)
+        t = rng.uniform(0, 1, (20, len(c.edge_a)))
+        x = (c.edge_a[:, 0] + t * c.edge_d[:, 0]).ravel()
+        y = (c.edge_a[:, 1] + t * c.edge_d[:, 1]).ravel()
+        want = c.inside(x, y).tolist()
+        assert [c.inside_one(float(a), float(b)) for a, b in zip(x, y, strict=True)] == want
+    star_clearance = star().clearance(0.2)
+    assert star_clearance.inside_one(-1.5345794949927087, 1.8354194343225796) is bool(
+        star_clearance.inside(-1.5345794949927087, 1.8354194343225796)
+    )

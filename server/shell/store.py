@@ -137,8 +137,9 @@ class Store:
         # Encoded now, so a caller's later change to ``data`` cannot reach the log. The rows
         # wait in a deque that one queued write drains: a pose log costs an append, not a
         # hand-off to the writer thread each (its lock and wake-up were a tenth of a busy
-        # server's time).
-        self._events.extend((r, s, t, k, p, orjson.dumps(d).decode()) for r, s, t, k, p, d in rows)
+        # server's time). All or none: a row that will not encode leaves none of its call's.
+        encoded = [(r, s, t, k, p, orjson.dumps(d).decode()) for r, s, t, k, p, d in rows]
+        self._events.extend(encoded)
         if not self._events_queued:
             self._events_queued = True
             self._queue.put((self._write_events, None))
