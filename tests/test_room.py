@@ -382,6 +382,17 @@ def test_nan_and_the_infinities_are_not_json_even_inside_relayed_data(frame: str
     assert refused.value.code.value == "bad_json"
 
 
+def test_a_protocol_number_out_of_range_is_refused_by_name() -> None:
+    with pytest.raises(ProtocolError) as refused:
+        parse_client_message('{"type": "hello", "protocol": ' + str(2**40) + "}")
+    assert refused.value.code.value == "invalid_message"
+    assert refused.value.message.startswith("hello.protocol:")
+    # pydantic parses any integer: unbounded, hundreds of digits came back in the refusal.
+    with pytest.raises(ProtocolError) as refused:
+        parse_client_message('{"type": "hello", "protocol": ' + "9" * 400 + "}")
+    assert len(refused.value.message) < 200
+
+
 def test_whole_numbers_and_arrays_still_fill_numbers_and_tuples() -> None:
     pose = parse_client_message(
         '{"type": "pose", "seq": 3, "physical": {"x": 1, "y": 2, "heading": 0},'

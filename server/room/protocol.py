@@ -70,7 +70,8 @@ class _Msg(BaseModel):
 
 class Hello(_Msg):
     type: Literal["hello"]
-    protocol: Annotated[int, BeforeValidator(_whole)]
+    # Bounded: an unbounded int would take a number thousands of digits long.
+    protocol: Annotated[int, Field(ge=0, le=2**31 - 1), BeforeValidator(_whole)]
     seat_token: Annotated[str, Field(max_length=512)] | None = None
     reconnect_token: Annotated[str, Field(max_length=512)] | None = None
 
