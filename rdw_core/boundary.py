@@ -232,8 +232,9 @@ class Clearance:
     def inside_one(self, x: float, y: float) -> bool:
         """:meth:`inside` for one point, in plain Python: shapely's per-call overhead is
         most of a pose's check in a room of a few dozen edges. Crossings of a ray toward
-        +x over every ring (even-odd, so holes and separate parts count right); a point
-        on an edge, or on the line of one it straddles, is inside, as the boundary is."""
+        +x over every ring (even-odd, so holes and separate parts count right); a vertex
+        or a point on a horizontal edge is inside, as the boundary is, and a point within
+        rounding of any other edge gets shapely's exact answer."""
         if len(self._edge_rows) > ONE_POSE_EDGES:
             return bool(shapely.intersects_xy(self.region, x, y))
         crossings = False
