@@ -52,31 +52,35 @@ def contact_distance(
     never triggers (a full circle that stays clear) gives ``inf``. A pose outside the
     walkable region, or already due, gives ``0``.
     """
-    x0, y0 = np.broadcast_arrays(np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64))
-    x, y, heading, k = np.broadcast_arrays(
-        x0, y0, np.asarray(heading, dtype=np.float64), np.asarray(curvature, dtype=np.float64)
-    )
+    x = np.asarray(x, dtype=np.float64)
+    y = np.asarray(y, dtype=np.float64)
+    heading = np.asarray(heading, dtype=np.float64)
+    k = np.asarray(curvature, dtype=np.float64)
+    # The inputs are broadcast in C, by copying into the kernel's flat arrays: numpy's
+    # broadcast_arrays and broadcast_to cost more than the kernel for a few hundred paths,
+    # and the controller asks for a few hundred at a time.
+    shape = np.broadcast(x, y, heading, k).shape
     geo = clearance.packed
     if isinstance(clearance, ClearanceStack):
-        if x.ndim == 0 or x.shape[0] != len(clearance.members):
+        if len(shape) == 0 or shape[0] != len(clearance.members):
             raise RdwError("poses for a stack need the space index on their first axis")
-        rooms = np.arange(x.shape[0]).reshape((-1,) + (1,) * (x.ndim - 1))
+        group = _flat(np.arange(shape[0]).reshape((-1,) + (1,) * (len(shape) - 1)), shape, np.intp)
     else:
-        rooms = np.zeros((1,) * x.ndim, dtype=np.intp)
-    group = _flat(np.broadcast_to(rooms, x.shape), np.intp)
+        group = np.zeros(int(np.prod(shape)), dtype=np.intp)
     # Imported here, not at the top: numba costs half a second to import, which processes
     # that never trace a path (bots, the command line) should not pay.
     from rdw_core.contact_kernel import contact_lengths
 
     out, due = contact_lengths(
-        _flat(x), _flat(y), _flat(heading), _flat(k), group,
+        _flat(x, shape), _flat(y, shape), _flat(heading, shape), _flat(k, shape), group,
         geo.edge_ax, geo.edge_ay, geo.edge_dx, geo.edge_dy, geo.edge_nx, geo.edge_ny,
         geo.edge_len2, geo.edge_count, geo.reflex_x, geo.reflex_y, geo.reflex_count,
         clearance.buffer,
     )  # fmt: skip
-    # One inside test per position, not per (position, heading, curvature).
-    inside = np.broadcast_to(clearance.inside(x0, y0), x.shape)
-    return np.asarray(np.where(due.reshape(x.shape) | ~inside, 0.0, out.reshape(x.shape)))
+    # One inside test per position, not per (position, heading, curvature); ``|``
+    # broadcasts it over the rest.
+    inside = clearance.inside(x, y)
+    return np.asarray(np.where(due.reshape(shape) | ~inside, 0.0, out.reshape(shape)))
 
 
 def contact_distance_reference(
@@ -109,10 +113,13 @@ def contact_distance_reference(
     return np.asarray(np.where(due | ~inside, 0.0, out))
 
 
-def _flat(a: Any, dtype: Any = np.float64) -> Any:
-    """A fresh, writable, one-dimensional C array: the one array type the kernel is
-    compiled for (a broadcast or read-only view would make numba compile another)."""
-    return np.array(a, dtype=dtype, order="C", copy=True).reshape(-1)
+def _flat(a: Any, shape: tuple[int, ...], dtype: Any = np.float64) -> Any:
+    """``a`` broadcast to ``shape`` as a fresh, writable, one-dimensional C array: the one
+    array type the kernel is compiled for (a broadcast or read-only view would make numba
+    compile another)."""
+    out = np.empty(shape, dtype=dtype)
+    out[...] = a
+    return out.reshape(-1)
 
 
 class _Frame:
