@@ -319,3 +319,22 @@ def test_a_redis_that_lost_its_keys_is_filled_again(
     assert client.hget("fairwalk:logs", closed["id"]) == "node-b"
     status, log = a.get(f"/v1/rooms/{closed['id']}/events")
     assert status == 200 and "room_created" in str(log)
+
+
+def test_retention_forgets_where_the_deleted_logs_were(redis_url: str) -> None:
+    from server.shell.cluster import LOGS, Cluster
+
+    async def go() -> dict[str, str]:
+        cluster = Cluster(
+            redis_url, "node-x", "http://127.0.0.1:1", "ws://127.0.0.1:1", lambda: ([], 0)
+        )
+        try:
+            await cluster.redis.hset(LOGS, mapping={"rm_a": "node-x", "rm_b": "node-x"})
+            await cluster.redis.hset(LOGS, "rm_c", "node-y")
+            await cluster.forget_logs(["rm_a", "rm_b"])
+            left = await cluster.redis.hgetall(LOGS)
+            return {str(k): str(v) for k, v in left.items()}
+        finally:
+            await cluster.stop()
+
+    assert asyncio.run(go()) == {"rm_c": "node-y"}

@@ -44,6 +44,23 @@ async def players(server: LiveServer, n: int, width: float = 3.0) -> tuple[str, 
     return room, joined
 
 
+def test_closed_rooms_logs_are_deleted_after_the_retention_and_live_ones_kept(
+    tmp_path: Path,
+) -> None:
+    # 2e-5 days is 1.7 s: rounds run every 0.86 s.
+    with live_server(tmp_path, log_retention_days=2e-5) as server:
+        closed = http("POST", f"{server.http}/v1/rooms", {})[1]["id"]
+        live = http("POST", f"{server.http}/v1/rooms", {})[1]["id"]
+        assert http("DELETE", f"{server.http}/v1/rooms/{closed}")[0] == 204
+        assert http("GET", f"{server.http}/v1/rooms/{closed}/events")[0] == 200
+        deadline = time.monotonic() + 30
+        while http("GET", f"{server.http}/v1/rooms/{closed}/events")[0] != 404:
+            assert time.monotonic() < deadline, "the closed room's log was kept"
+            time.sleep(0.2)
+        assert http("GET", f"{server.http}/v1/rooms/{closed}")[0] == 404
+        assert http("GET", f"{server.http}/v1/rooms/{live}/events")[0] == 200
+
+
 def test_an_empty_room_closes_after_its_time_to_live(tmp_path: Path) -> None:
     with live_server(tmp_path, empty_room_ttl=0.3) as server:
         room = http("POST", f"{server.http}/v1/rooms", {})[1]["id"]

@@ -37,3 +37,22 @@ def test_a_call_with_a_row_that_will_not_encode_leaves_none_of_its_rows(tmp_path
     store.flush()
     assert [e["seq"] for e in store.events("rm_a")] == [3]
     store.close()
+
+
+def test_retention_deletes_the_rooms_that_ended_before_the_cutoff_with_their_logs(
+    tmp_path: Path,
+) -> None:
+    store = Store(tmp_path / "fairwalk.db")
+    for room, state, ended in [
+        ("rm_live", "live", None),
+        ("rm_old", "closed", 100.0),
+        ("rm_cut", "interrupted", 150.0),
+        ("rm_new", "closed", 900.0),
+    ]:
+        store.put_room(room, {}, state, 50.0)
+        store.set_room_state(room, state, ended)
+        store.append_events([(room, 1, 60.0, "join", "pl", {})])
+    assert sorted(store.delete_ended_before(500.0).result(timeout=30)) == ["rm_cut", "rm_old"]
+    assert store.room_ids() == ["rm_live", "rm_new"]
+    assert [len(list(store.events(r))) for r in ("rm_live", "rm_old", "rm_new")] == [1, 0, 1]
+    store.close()

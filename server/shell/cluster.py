@@ -219,6 +219,11 @@ class Cluster:
         except Exception as exc:
             log.warning("cluster: room %s not forgotten yet: %s", room_id, exc)
 
+    async def forget_logs(self, room_ids: list[str]) -> None:
+        """Drop the record of where these rooms' logs are (deleted by retention)."""
+        for i in range(0, len(room_ids), 1000):  # bounded commands
+            await self.redis.hdel(LOGS, *room_ids[i : i + 1000])
+
     async def owner(self, room_id: str, *, of_log: bool = False) -> tuple[str | None, Node | None]:
         """The id of the process a room was placed on, and its entry if it is alive; with
         ``of_log``, of the process that keeps its log (the room may be closed)."""

@@ -59,6 +59,7 @@ log = logging.getLogger("fairwalk")
 
 # A room's segment decisions waiting in its lane at most; resets always queue.
 MAX_SEGMENTS_WAITING = 8
+RETENTION_CHECK = 3600.0  # seconds between rounds of deleting old rooms' logs
 
 
 class ClusterUnavailableError(RoomError):
@@ -129,6 +130,7 @@ class Service:
         self._t0_mono = time.monotonic()
         self._ticker: asyncio.Task[None] | None = None
         self._syncer: asyncio.Task[None] | None = None
+        self._retention: asyncio.Task[None] | None = None
         self._draining = False
         self.cluster: Cluster | None = None
         self._free_tasks: set[asyncio.Task[Any]] = set()
@@ -163,6 +165,10 @@ class Service:
                 logs=self.store.room_ids,
             )
             await self.cluster.start()
+        if s.log_retention_days > 0:
+            self._retention = asyncio.create_task(
+                self._retention_loop(s.log_retention_days * 86400.0), name="fairwalk-retention"
+            )
         self._ticker = asyncio.create_task(self._tick_loop(), name="fairwalk-tick")
         self._syncer = asyncio.create_task(self._sync_loop(), name="fairwalk-world")
 
@@ -186,7 +192,7 @@ class Service:
             await conn.wait_closed()
 
     async def stop(self) -> None:
-        for loop_task in (self._ticker, self._syncer):
+        for loop_task in (self._ticker, self._syncer, self._retention):
             if loop_task:
                 loop_task.cancel()
                 with contextlib.suppress(asyncio.CancelledError):
@@ -221,6 +227,27 @@ class Service:
                     self._release_unused_tables()
                     if self.cluster is not None:  # not awaited: the clocks go on
                         self._spawn_free(self.cluster.forget(live.room.room_id))
+
+    async def _retention_loop(self, keep: float) -> None:
+        """Delete closed rooms' records and logs once they are ``keep`` seconds old: at
+        the start, then every hour (or twice in ``keep``, if that is shorter)."""
+        while True:
+            await self.expire_logs(keep)
+            await asyncio.sleep(min(RETENTION_CHECK, keep / 2))
+
+    async def expire_logs(self, keep: float) -> list[str]:
+        """Delete the records and logs of rooms that ended over ``keep`` seconds ago;
+        returns their ids. A failure is logged, and the next round tries again."""
+        try:
+            ids = await asyncio.wrap_future(self.store.delete_ended_before(self.now() - keep))
+            if ids and self.cluster is not None:
+                await self.cluster.forget_logs(ids)
+        except Exception:
+            log.exception("deleting old room logs failed")
+            return []
+        if ids:
+            log.info("deleted %d closed rooms' logs older than %g days", len(ids), keep / 86400)
+        return ids
 
     async def _sync_loop(self) -> None:
         """The shared world's clock: each room sends its snapshots when they are due."""

@@ -227,6 +227,23 @@ class Store:
             )
         )
 
+    def delete_ended_before(self, cutoff: float) -> Future[list[str]]:
+        """Delete the record and the log of every room that ended before ``cutoff``;
+        the future gives their ids."""
+
+        def delete(conn: sqlite3.Connection) -> list[str]:
+            ids = [
+                (r[0],)
+                for r in conn.execute(
+                    "SELECT id FROM rooms WHERE state != 'live' AND ended < ?", (cutoff,)
+                )
+            ]
+            conn.executemany("DELETE FROM events WHERE room_id = ?", ids)
+            conn.executemany("DELETE FROM rooms WHERE id = ?", ids)
+            return [i for (i,) in ids]
+
+        return self.submit(delete)
+
     def mark_interrupted(self, ended: float) -> int:
         """Rooms left 'live' by a previous run did not end cleanly: say so."""
         cur = self.submit(
