@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+import logging
 from http.client import HTTPConnection
 from pathlib import Path
 
@@ -117,6 +118,12 @@ def test_serve_refuses_an_open_network_address_unless_insecure(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
     monkeypatch.delenv("FAIRWALK_API_KEYS", raising=False)
+    # serve configures the fairwalk logger (a handler on this test's captured stderr):
+    # undone afterwards, or the later tests of this worker log into a closed stream.
+    logger = logging.getLogger("fairwalk")
+    for attr in ("handlers", "propagate", "level"):
+        value = getattr(logger, attr)
+        monkeypatch.setattr(logger, attr, list(value) if attr == "handlers" else value)
     code = main(["serve", "--host", "0.0.0.0", "--port", "1", "--data-dir", str(tmp_path)])
     assert code == 2
     assert "--insecure" in capsys.readouterr().err
