@@ -48,7 +48,7 @@ def test_closed_rooms_logs_are_deleted_after_the_retention_and_live_ones_kept(
     tmp_path: Path,
 ) -> None:
     # 2e-5 days is 1.7 s: rounds run every 0.86 s.
-    with live_server(tmp_path, log_retention_days=2e-5) as server:
+    with live_server(tmp_path, log_retention_days=2e-5, decision_workers=1) as server:
         closed = http("POST", f"{server.http}/v1/rooms", {})[1]["id"]
         live = http("POST", f"{server.http}/v1/rooms", {})[1]["id"]
         assert http("DELETE", f"{server.http}/v1/rooms/{closed}")[0] == 204
