@@ -26,6 +26,7 @@ spaces, the poses' leading axis indexes the space.
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -66,7 +67,7 @@ def contact_distance(
             raise RdwError("poses for a stack need the space index on their first axis")
         group = _flat(np.arange(shape[0]).reshape((-1,) + (1,) * (len(shape) - 1)), shape, np.intp)
     else:
-        group = np.zeros(int(np.prod(shape)), dtype=np.intp)
+        group = np.zeros(math.prod(shape), dtype=np.intp)
     # Imported here, not at the top: numba costs half a second to import, which processes
     # that never trace a path (bots, the command line) should not pay.
     from rdw_core.contact_kernel import contact_lengths
