@@ -25,6 +25,7 @@ import shapely
 import shapely.ops
 from shapely.geometry import MultiPolygon, Polygon
 
+from rdw_core import libm
 from rdw_core.errors import RdwError
 from rdw_core.params import FloatArray
 
@@ -130,8 +131,8 @@ def reset_due(
     """
     x = np.asarray(x, dtype=np.float64)
     y = np.asarray(y, dtype=np.float64)
-    hx = np.cos(heading)[..., None]
-    hy = np.sin(heading)[..., None]
+    hx = libm.cos(heading)[..., None]
+    hy = libm.sin(heading)[..., None]
     px = x[..., None] - geo.edge_ax
     py = y[..., None] - geo.edge_ay
     u = (px * geo.edge_dx + py * geo.edge_dy) / geo.edge_len2

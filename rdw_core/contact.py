@@ -31,6 +31,7 @@ from typing import Any
 
 import numpy as np
 
+from rdw_core import libm
 from rdw_core.boundary import Clearance, ClearanceStack, KernelArrays
 from rdw_core.errors import RdwError
 from rdw_core.params import FloatArray
@@ -129,8 +130,8 @@ class _Frame:
 
     def __init__(self, x: FloatArray, y: FloatArray, heading: FloatArray, k: FloatArray) -> None:
         self.k = k[..., None]
-        self.c = np.cos(heading)[..., None]
-        self.s = np.sin(heading)[..., None]
+        self.c = libm.cos(heading)[..., None]
+        self.s = libm.sin(heading)[..., None]
         self.x = x[..., None]
         self.y = y[..., None]
 
@@ -157,7 +158,7 @@ class _Frame:
         hy = np.broadcast_to(qy, shape)[ok]
         ak = np.abs(kk)
         bent = ak > TINY_CURVATURE
-        phi = np.mod(np.arctan2(ak * hx, 1.0 - kk * hy), _TWO_PI)
+        phi = np.mod(libm.arctan2(ak * hx, 1.0 - kk * hy), _TWO_PI)
         length = np.where(bent, phi / np.where(bent, ak, 1.0), np.where(hx >= 0.0, hx, np.inf))
         at_start = (np.abs(hx) <= AT_START) & (np.abs(hy) <= AT_START)
         out[ok] = np.where(at_start, 0.0, length)

@@ -15,12 +15,11 @@ cache folder is writable at all, each process compiles in memory instead.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 from typing import Any
 
-import numba
 import numpy as np
 
+from rdw_core.compiled import njit
 from rdw_core.params import FloatArray
 
 # rdw_core/tolerances.py's values, written here again (a test holds the two equal): numba
@@ -32,20 +31,7 @@ AT_START = 1e-9
 _TWO_PI = 2.0 * math.pi
 
 
-def _jit(**options: Any) -> Callable[[Any], Any]:
-    """numba's njit with its disk cache, or without it where no cache folder is writable
-    (numba refuses ``cache=True`` then, at decoration: a read-only install, no home)."""
-
-    def compile_(fn: Any) -> Any:
-        try:
-            return numba.njit(cache=True, error_model="numpy", **options)(fn)
-        except RuntimeError:
-            return numba.njit(cache=False, error_model="numpy", **options)(fn)
-
-    return compile_
-
-
-@_jit(inline="always")
+@njit(inline="always")
 def _arc_length(k: float, qx: float, qy: float) -> float:
     if abs(qx) <= AT_START and abs(qy) <= AT_START:
         return 0.0  # the pose itself, a rounding's width behind: not a whole turn later
@@ -56,7 +42,7 @@ def _arc_length(k: float, qx: float, qy: float) -> float:
     return qx if qx >= 0.0 else math.inf
 
 
-@_jit(nogil=True)
+@njit(nogil=True)
 def contact_lengths(
     x: FloatArray,
     y: FloatArray,

@@ -20,6 +20,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 import numpy.typing as npt
 
+from rdw_core import libm
 from rdw_core.boundary import FAR, Clearance, stack_clearances
 from rdw_core.contact import contact_distance
 from rdw_core.params import ControllerParams, FloatArray
@@ -346,7 +347,7 @@ class MultiUserController:
         d2 = lx * lx + ly * ly
         with np.errstate(divide="ignore", invalid="ignore"):
             kappa = np.where(d2 > 0, 2.0 * ly / d2, np.inf)
-            phi = np.mod(np.arctan2(np.abs(kappa) * lx, 1.0 - kappa * ly), 2 * np.pi)
+            phi = np.mod(libm.arctan2(np.abs(kappa) * lx, 1.0 - kappa * ly), 2 * np.pi)
             arc = np.where(np.abs(kappa) > 1e-12, phi / np.abs(kappa), lx)
             gain = user.speed * tau / arc
         ok = (np.abs(kappa) <= 1.0 / p.min_radius) & (arc > 0)

@@ -9,6 +9,7 @@ from typing import Literal
 import numpy as np
 import numpy.typing as npt
 
+from rdw_core import libm
 from rdw_core.errors import InvalidParamsError
 
 FloatArray = npt.NDArray[np.float64]
@@ -79,7 +80,9 @@ class ControllerParams:
 
 def _candidate_curvatures(k: int, min_radius: float) -> FloatArray:
     i = np.arange(1, 2 * k + 1)
-    alpha = (-1.0) ** (i - 1) / np.cos(np.pi / (2 * k) * np.floor((i - 1) / 2))
+    # +1, -1, +1, ...: a sign, not numpy's power (whose loop depends on the CPU).
+    sign = np.where(i % 2 == 1, 1.0, -1.0)
+    alpha = sign / libm.cos(np.pi / (2 * k) * np.floor((i - 1) / 2))
     curv = np.empty(2 * k + 1)
     curv[:-1] = 1.0 / (alpha * min_radius)
     curv[-1] = 0.0

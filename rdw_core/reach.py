@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from rdw_core import libm
 from rdw_core.boundary import Clearance, ClearanceStack
 from rdw_core.contact import contact_distance
 from rdw_core.params import ControllerParams, FloatArray
@@ -54,7 +55,7 @@ def solve_half_angle(ratio: FloatArray, upper: FloatArray | float) -> FloatArray
     hi = np.broadcast_to(np.asarray(upper, dtype=np.float64), ratio.shape).copy()
     x = np.clip(np.sqrt(6.0 * np.clip(1.0 - ratio, 0.0, None)), 1e-9, hi)
     for _ in range(12):
-        sx, cx = np.sin(x), np.cos(x)
+        sx, cx = libm.sin(x), libm.cos(x)
         f = sx / x - ratio
         lo = np.where(f > 0, x, lo)  # sinc(x) still above ratio: the root lies further out
         hi = np.where(f > 0, hi, x)
@@ -123,7 +124,7 @@ def reachable_many(
     dx = points[..., 0] - px
     dy = points[..., 1] - py
     s = np.hypot(dx, dy)
-    chord_dir = np.arctan2(dy, dx)
+    chord_dir = libm.arctan2(dy, dx)
     s_near, s_min, s_max, x_max = displacement_window(t, v, params)
 
     live = valid & (s > 0)

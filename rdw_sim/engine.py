@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from rdw_core import libm
 from rdw_core.params import ControllerParams
 from rdw_core.space import PhysicalSpace
 from rdw_sim.batch import RESET_TURN, RESET_WAIT, Batch, SimConfig
@@ -133,8 +134,8 @@ def _walk(b: Batch, m: Method, moving: BoolArray) -> None:
         steer = np.where(moving, steer, 0.0)
         gain = clip(gain, g_lo, g_hi)
         s = w.adv / gain
-        b.px += s * np.cos(b.ph)
-        b.py += s * np.sin(b.ph)
+        b.px += s * libm.cos(b.ph)
+        b.py += s * libm.sin(b.ph)
         b.ph += w.rot + steer
         b.injected += np.abs(steer)
     else:
@@ -262,7 +263,7 @@ def _turn_for_resets(b: Batch, m: Method) -> None:
     turning = b.saved_phase[ts] == TURN
     if some(turning):
         tt, jj = ts[np.nonzero(turning)[0]], np.nonzero(turning)[1]
-        b.vh[tt, jj] = np.arctan2(b.ty[tt, jj] - b.vy[tt, jj], b.tx[tt, jj] - b.vx[tt, jj])
+        b.vh[tt, jj] = libm.arctan2(b.ty[tt, jj] - b.vy[tt, jj], b.tx[tt, jj] - b.vx[tt, jj])
         b.rot_gain[tt, jj] = 1.0
     b.phase[ts] = WALK
     b.in_reset[ts] = False

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
+from rdw_core import libm
 from rdw_core.boundary import Clearance
 from rdw_core.params import FloatArray
 from rdw_core.tolerances import TINY_CURVATURE
@@ -112,7 +113,7 @@ def plan_step(
     """The users' own motion this step (``moving`` ones only); sets drifted walkers back to
     TURN in ``phase``. Apply the phase changes with :func:`finish_step` after moving."""
     dx, dy = tx - vx, ty - vy
-    bearing = wrap(np.arctan2(dy, dx) - vh)
+    bearing = wrap(libm.arctan2(dy, dx) - vh)
     # A walker that no longer faces its waypoint within 1 degree stops and turns again.
     was_walking = moving & (phase == WALK)
     drifted = was_walking & (np.abs(bearing) > FACING_TOLERANCE)
@@ -141,7 +142,7 @@ def move_virtual(
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
     """The virtual pose after ``step``: turn, then advance straight ahead."""
     vh = vh + step.rot
-    return vx + step.adv * np.cos(vh), vy + step.adv * np.sin(vh), vh
+    return vx + step.adv * libm.cos(vh), vy + step.adv * libm.sin(vh), vh
 
 
 def move_on_arc(
@@ -153,15 +154,15 @@ def move_on_arc(
     # Where every arc bends, or none does, one branch gives the same numbers as both.
     if np.count_nonzero(bent) == bent.size:
         return (
-            px + (np.sin(h2) - np.sin(ph)) / curvature,
-            py + -(np.cos(h2) - np.cos(ph)) / curvature,
+            px + (libm.sin(h2) - libm.sin(ph)) / curvature,
+            py + -(libm.cos(h2) - libm.cos(ph)) / curvature,
             h2,
         )
     if not some(bent):
-        return px + s * np.cos(ph), py + s * np.sin(ph), h2
+        return px + s * libm.cos(ph), py + s * libm.sin(ph), h2
     safe_k = np.where(bent, curvature, 1.0)
-    x = px + np.where(bent, (np.sin(h2) - np.sin(ph)) / safe_k, s * np.cos(ph))
-    y = py + np.where(bent, -(np.cos(h2) - np.cos(ph)) / safe_k, s * np.sin(ph))
+    x = px + np.where(bent, (libm.sin(h2) - libm.sin(ph)) / safe_k, s * libm.cos(ph))
+    y = py + np.where(bent, -(libm.cos(h2) - libm.cos(ph)) / safe_k, s * libm.sin(ph))
     return x, y, h2
 
 

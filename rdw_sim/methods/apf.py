@@ -8,6 +8,7 @@ import math
 
 import numpy as np
 
+from rdw_core import libm
 from rdw_core.params import FloatArray
 from rdw_sim.batch import Batch
 from rdw_sim.methods.base import SteeringMethod
@@ -96,7 +97,7 @@ class MessingerAPF(ThomasAPF):
         dy = y[..., None] - self.pcy
         d = np.maximum(np.hypot(dx, dy), 1e-6)
         facing = dx * self.pnx + dy * self.pny > 0
-        mag = np.where(facing, self.C * self.plen / d**self.LAMBDA, 0.0)
+        mag = np.where(facing, self.C * self.plen / libm.power(d, self.LAMBDA), 0.0)
         return normalised((mag * dx / d).sum(axis=-1), (mag * dy / d).sum(axis=-1))
 
     def steer(self, batch: Batch, dt: float) -> tuple[FloatArray, FloatArray]:

@@ -33,6 +33,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import numpy.typing as npt
 
+from rdw_core import libm
 from rdw_core.boundary import FAR, BoolArray
 from rdw_core.params import FloatArray
 from rdw_sim.walker import WALK
@@ -222,7 +223,7 @@ def r2g_headings(
     flip = check & (nx * fx + ny * fy <= 0)
     hx = np.where(flip, nx, fx)
     hy = np.where(flip, ny, fy)
-    return np.asarray(np.where((hx == 0) & (hy == 0), heading, np.arctan2(hy, hx)))
+    return np.asarray(np.where((hx == 0) & (hy == 0), heading, libm.arctan2(hy, hx)))
 
 
 def reset_to_gradient(batch: Batch, trials: IndexArray) -> FloatArray:
@@ -239,7 +240,7 @@ def reset_to_gradient(batch: Batch, trials: IndexArray) -> FloatArray:
 def signed_bearing(vx: FloatArray, vy: FloatArray, heading: FloatArray) -> FloatArray:
     """Signed angle (rad, counter-clockwise positive) from ``heading`` to each vector;
     0 for a zero vector (Unity's ``Vector3.Angle`` of a zero vector is 0)."""
-    b = np.remainder(np.arctan2(vy, vx) - heading + np.pi, 2 * np.pi) - np.pi
+    b = np.remainder(libm.arctan2(vy, vx) - heading + np.pi, 2 * np.pi) - np.pi
     return np.asarray(np.where((vx == 0) & (vy == 0), 0.0, b))
 
 
@@ -303,7 +304,7 @@ def apf_steer(
     turn toward it, whatever the comments there say); curvature +-1/R toward it whenever
     walking, undamped (:108). Rotation gain set first, curvature second."""
     p = batch.params
-    cos_h, sin_h = np.cos(batch.ph), np.sin(batch.ph)
+    cos_h, sin_h = libm.cos(batch.ph), libm.sin(batch.ph)
     steer_dir = steering_direction(signed_bearing(fx, fy, batch.ph))
     g_t = np.where(fx * cos_h + fy * sin_h < 0, p.gain_t_max, 1.0)
     g_r = np.where(batch.turn_step * steer_dir > 0, p.gain_r_min, p.gain_r_max)

@@ -8,6 +8,7 @@ import math
 
 import numpy as np
 
+from rdw_core import libm
 from rdw_core.params import FloatArray
 from rdw_sim.batch import Batch
 from rdw_sim.methods.base import SteeringMethod
@@ -63,7 +64,9 @@ class SteerTo(SteeringMethod):
         r = np.where(toward, np.abs(turn * p.gain_r_min - 1.0), np.abs(turn * p.gain_r_max - 1.0))
         proposed = steer_dir * r
         off = np.degrees(np.abs(bearing))
-        proposed = np.where(off <= 45.0, proposed * np.sin(np.radians(90.0 * off / 45.0)), proposed)
+        proposed = np.where(
+            off <= 45.0, proposed * libm.sin(np.radians(90.0 * off / 45.0)), proposed
+        )
         proposed = np.where(dist <= 1.25, proposed * dist / 1.25, proposed)
         final = 0.875 * self.last_rotation + 0.125 * proposed
         self.last_rotation = np.where(is_moving(batch), final, self.last_rotation)
@@ -98,10 +101,10 @@ class S2C(SteerTo):
         side = np.where(bearing > 0, 1.0, -1.0) * (math.pi / 2)
         new = moving & behind & ~self.has_temp
         self.temp_x = np.where(
-            new, batch.px + self.TEMP_DISTANCE * np.cos(batch.ph + side), self.temp_x
+            new, batch.px + self.TEMP_DISTANCE * libm.cos(batch.ph + side), self.temp_x
         )
         self.temp_y = np.where(
-            new, batch.py + self.TEMP_DISTANCE * np.sin(batch.ph + side), self.temp_y
+            new, batch.py + self.TEMP_DISTANCE * libm.sin(batch.ph + side), self.temp_y
         )
         self.has_temp = np.where(moving, behind, self.has_temp)
         use = behind & self.has_temp
@@ -130,11 +133,11 @@ class S2O(SteerTo):
         d = np.hypot(ox, oy)
         safe = np.where(d > 0, d, 1.0)
         ux, uy = ox / safe, oy / safe  # a user at the centre gets the centre itself
-        tangent = np.arccos(np.clip(self.radius / safe, -1.0, 1.0))
+        tangent = libm.arccos(np.clip(self.radius / safe, -1.0, 1.0))
         alpha = np.where(d < self.radius, self.INSIDE_ANGLE, tangent)
 
         def candidate(turn: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
-            c, s = np.cos(turn), np.sin(turn)
+            c, s = libm.cos(turn), libm.sin(turn)
             tx = self.cx + self.radius * (c * ux - s * uy)
             ty = self.cy + self.radius * (s * ux + c * uy)
             return tx, ty, np.abs(signed_bearing(tx - batch.px, ty - batch.py, batch.ph))
@@ -230,8 +233,8 @@ class ZigZag(SteeringMethod):
         )  # :151
         # The real target's position in the virtual world (realTargetPosition, :136).
         rot = batch.vh - batch.ph
-        wx = batch.vx + np.cos(rot) * to_rx - np.sin(rot) * to_ry
-        wy = batch.vy + np.sin(rot) * to_rx + np.cos(rot) * to_ry
+        wx = batch.vx + libm.cos(rot) * to_rx - libm.sin(rot) * to_ry
+        wy = batch.vy + libm.sin(rot) * to_rx + libm.cos(rot) * to_ry
         required_translation = np.hypot(wx - batch.tx, wy - batch.ty)  # :154
         near = dist_real < self.NEAR
         with np.errstate(invalid="ignore", divide="ignore"):
@@ -247,7 +250,7 @@ class ZigZag(SteeringMethod):
             e = np.hypot(ex, ey)
             walking = batch.walk_advance > 0
             cos_walk = np.where(
-                walking & (e > 0), (np.cos(batch.vh) * ex + np.sin(batch.vh) * ey) / e, 1.0
+                walking & (e > 0), (libm.cos(batch.vh) * ex + libm.sin(batch.vh) * ey) / e, 1.0
             )
         g_t = cos_walk * np.abs(g_t)
         g_r = g_r * unity_sign(delta_dir(batch))  # :164

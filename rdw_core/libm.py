@@ -1,0 +1,61 @@
+"""The C library's sin, cos, arctan2, arccos, tanh and power as numpy ufuncs, the same bits
+on every x86-64 CPU.
+
+numpy picks the loop of each of these by the CPU it runs on: its ``__cpu_targets_info__``
+lists an AVX-512 (``X86_V4``) loop for every one, and on such a CPU they are SVML's
+vectorised approximations, while elsewhere they call the C library (tanh has a third, AVX2
+loop of numpy's own). The results differ in the last bit for some arguments, and a
+simulated walk amplifies one such bit into another trial: the sweep committed from an
+AVX-512 machine did not reproduce on an AVX2 one.
+
+These ufuncs call the C library's function for every element, on every CPU. numba compiles
+each one as a scalar call to libm; it would vectorise them only with Intel's SVML runtime
+(``icc_rt``) installed, which the project does not install, and tests/test_libm.py holds
+them equal to Python's ``math`` functions, bit for bit. They take and give what numpy's do
+(arrays of any shape, broadcasting, ``out=``), in float64, and cost the same per call.
+
+Exact ufuncs (arithmetic, sqrt, hypot, comparisons, minimum and maximum) need no such care;
+tests/test_libm.py also checks that ``rdw_core`` and ``rdw_sim`` call none of numpy's
+CPU-dependent ones.
+"""
+
+from __future__ import annotations
+
+import math
+
+from rdw_core.compiled import ufunc
+
+
+@ufunc("float64(float64)")
+def sin(x: float) -> float:
+    return math.sin(x)
+
+
+@ufunc("float64(float64)")
+def cos(x: float) -> float:
+    return math.cos(x)
+
+
+@ufunc("float64(float64, float64)")
+def arctan2(y: float, x: float) -> float:
+    return math.atan2(y, x)
+
+
+@ufunc("float64(float64)")
+def arccos(x: float) -> float:
+    # Python's math.acos raises outside [-1, 1]; compiled, it returns NaN there, as numpy's
+    # arccos does.
+    return math.acos(x)
+
+
+@ufunc("float64(float64)")
+def tanh(x: float) -> float:
+    return math.tanh(x)
+
+
+@ufunc("float64(float64, float64)")
+def power(x: float, y: float) -> float:
+    return float(x**y)  # numba compiles a float ** float to the C library's pow
+
+
+__all__ = ["arccos", "arctan2", "cos", "power", "sin", "tanh"]
