@@ -733,19 +733,24 @@ def test_gains_apply_only_while_turning_or_walking_and_within_the_limits(name: s
                 assert abs(extra) <= speed * DT / gain / R + 1e-15
 
 
-def test_dapf_searches_a_big_batch_a_chunk_at_a_time_with_the_same_targets(
-    monkeypatch: pytest.MonkeyPatch,
-) -> None:
-    # A room of many corners in a batch of many trials: the pair table (trials x users x
-    # V x V) is searched in chunks of rows, which must not change a single target.
-    rooms = [disc(3.0, 64), L_SHAPE]
-    b = Batch(rooms, np.random.SeedSequence(0).spawn(40), P, SimConfig())
+@pytest.mark.parametrize("corners", [4, 7, 64])
+def test_dapf_rectangle_kernel_is_the_pair_table_search(corners: int) -> None:
+    # Random rooms (rings of many corners, duplicate x included) and random points, some
+    # outside: the kernel's best pair is the whole table's, wherever one exists.
+    rng = np.random.default_rng(corners)
+    rooms = [disc(3.0, corners), L_SHAPE, ROOM_WITH_BLOCK]
+    b = Batch(rooms, np.random.SeedSequence(corners).spawn(30), P, SimConfig())
     m = DAPF()
     m.setup(b)
-    whole = m.steering_target(b.px, b.py)
-    monkeypatch.setattr(apf, "PAIR_TABLE_CELLS", 3 * 2 * 64 * 64)  # three trials a chunk
-    chunked = m.steering_target(b.px, b.py)
-    assert whole[2].any()  # some users have a target to find
-    for a, c in zip(whole, chunked, strict=True):
-        assert a.shape == c.shape == b.px.shape
-        np.testing.assert_array_equal(a, c)
+    m.corner_x[1, : m.corners[1]] = np.round(m.corner_x[1, : m.corners[1]])  # equal x
+    x = rng.uniform(-4.0, 4.0, (200, 3))
+    y = rng.uniform(-4.0, 4.0, (200, 3))
+    got = apf.widest_rectangles(m.corner_x, m.corner_y, m.corners, x, y)
+    want = apf.widest_rectangles_reference(m.corner_x, m.corner_y, m.corners, x, y)
+    np.testing.assert_array_equal(got[0], want[0])
+    has = want[0] >= 0
+    assert 0.2 < has.mean() < 1.0  # both kinds of rows are tried
+    for g, w in zip(got[1:], want[1:], strict=True):
+        np.testing.assert_array_equal(g[has], w[has])
+    tx, ty, found = m.steering_target(b.px, b.py)  # and the batch's own positions
+    assert tx.shape == ty.shape == found.shape == b.px.shape

@@ -9,9 +9,10 @@ import math
 import numpy as np
 
 from rdw_core import libm
+from rdw_core.compiled import njit
 from rdw_core.params import FloatArray
 from rdw_sim.batch import Batch
-from rdw_sim.methods.base import SteeringMethod
+from rdw_sim.methods.base import IndexArray, SteeringMethod
 from rdw_sim.methods.forces import (
     apf_steer,
     curvature_turn,
@@ -23,8 +24,80 @@ from rdw_sim.methods.forces import (
     steering_direction,
 )
 
-# Cells of one array of DAPF's pair search at a time (16 MB of float64).
-PAIR_TABLE_CELLS = 2_000_000
+
+@njit(nogil=True)
+def widest_rectangles(
+    corner_x: FloatArray, corner_y: FloatArray, corners: IndexArray, x: FloatArray, y: FloatArray
+) -> tuple[FloatArray, IndexArray, FloatArray, FloatArray]:
+    """DAPF's rectangle search (DynamicAPF_Redirector.cs:227-287) for points ``(rows, n)``.
+
+    User ``u``'s room has ``corners[u]`` corners, sorted by x, in ``corner_x[u]`` and
+    ``corner_y[u]``. Over pairs ``l < r`` that straddle the point in x (``x_l <= x <=
+    x_r``), ``up`` and ``down`` are the nearest y offsets at or above and below it among
+    corners ``l..r``; the pair with both has area ``(up - down) (x_r - x_l)``, and the
+    largest wins, the last of equals in the order of ``(l, r)``.
+
+    Gives the area (-1 where no pair has both), ``l``, ``r`` and their ``up`` and ``down``.
+    A pass over ``r`` per ``l`` keeps the running nearest ones, so no V x V table is built.
+    """
+    rows, n = x.shape
+    best = np.full((rows, n), -1.0)
+    pair = np.zeros((rows, n, 2), dtype=np.int64)
+    up_best = np.full((rows, n), np.inf)
+    down_best = np.full((rows, n), -np.inf)
+    for t in range(rows):
+        for u in range(n):
+            px, py = x[t, u], y[t, u]
+            for lo in range(corners[u]):
+                if corner_x[u, lo] - px > 0:
+                    break  # sorted by x: no later corner lies left of the point
+                up, down = np.inf, -np.inf
+                for hi in range(lo, corners[u]):
+                    dy = corner_y[u, hi] - py
+                    if dy >= 0:
+                        up = min(up, dy)
+                    else:
+                        down = max(down, dy)
+                    if hi == lo or corner_x[u, hi] - px < 0:
+                        continue
+                    if up < np.inf and down > -np.inf:
+                        area = (up - down) * (corner_x[u, hi] - corner_x[u, lo])
+                        if area >= best[t, u]:
+                            best[t, u] = area
+                            pair[t, u, 0], pair[t, u, 1] = lo, hi
+                            up_best[t, u], down_best[t, u] = up, down
+    return best, pair, up_best, down_best
+
+
+def widest_rectangles_reference(
+    corner_x: FloatArray, corner_y: FloatArray, corners: IndexArray, x: FloatArray, y: FloatArray
+) -> tuple[FloatArray, IndexArray, FloatArray, FloatArray]:
+    """:func:`widest_rectangles` over a table of every pair, ``(rows, n, V, V)``, in numpy:
+    the reference the kernel is tested against (tests/test_baselines.py), and timed against
+    (bench/bench_sim.py). Where no pair has both, (l, r), up and down are another pair's."""
+    v = corner_x.shape[1]
+    idx = np.arange(v)
+    valid = idx < corners[:, None]
+    dy = corner_y - y[..., None]
+    above = valid & (dy >= 0)
+    up_c = np.where(above, dy, np.inf)
+    down_c = np.where(valid & ~above, dy, -np.inf)
+    in_range = idx[None, :] >= idx[:, None]
+    up = np.minimum.accumulate(np.where(in_range, up_c[..., None, :], np.inf), -1)
+    down = np.maximum.accumulate(np.where(in_range, down_c[..., None, :], -np.inf), -1)
+    dx = corner_x - x[..., None]
+    ok = valid[:, :, None] & valid[:, None, :] & (idx[:, None] < idx[None, :])
+    ok = ok & (dx[..., :, None] <= 0) & (dx[..., None, :] >= 0)
+    ok &= (up < np.inf) & (down > -np.inf)
+    width = corner_x[:, None, :] - corner_x[:, :, None]
+    area = np.where(ok, np.where(ok, up - down, 0.0) * width, -1.0)
+    flat = area.reshape(*x.shape, v * v)
+    best = flat.max(axis=-1)
+    last = v * v - 1 - np.argmax(flat[..., ::-1] == best[..., None], axis=-1)
+    pick = last[..., None]
+    up_b = np.take_along_axis(up.reshape(*x.shape, v * v), pick, -1)[..., 0]
+    down_b = np.take_along_axis(down.reshape(*x.shape, v * v), pick, -1)[..., 0]
+    return best, np.stack([last // v, last % v], axis=-1), up_b, down_b
 
 
 class ThomasAPF(SteeringMethod):
@@ -163,20 +236,12 @@ class DAPF(ThomasAPF):
         # The boundary's corners sorted by x (:240-243), padded at the end.
         self.corner_x = np.zeros((len(verts), v))
         self.corner_y = np.zeros((len(verts), v))
-        corner_valid = np.zeros((len(verts), v), dtype=bool)
         for j, pts in enumerate(verts):
             order = np.argsort(pts[:, 0], kind="stable")
             self.corner_x[j, : len(pts)] = pts[order, 0]
             self.corner_y[j, : len(pts)] = pts[order, 1]
-            corner_valid[j, : len(pts)] = True
-        self.corner_valid = corner_valid
+        self.corners = np.array([len(p) for p in verts], dtype=np.int64)
         self.users = np.arange(len(verts))
-        idx = np.arange(v)
-        self.pair_ok = (
-            corner_valid[:, :, None] & corner_valid[:, None, :] & (idx[:, None] < idx[None, :])
-        )
-        self.in_range = idx[None, :] >= idx[:, None]  # (l, k): vertex k is at or after l
-        self.width = self.corner_x[:, None, :] - self.corner_x[:, :, None]  # (n, l, r): x_r - x_l
         self.columns = np.arange(math.floor(float(self.rooms.size[:, 1].max()) + 1e-9) + 1)
 
     def wall_force(self, x: FloatArray, y: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -197,51 +262,17 @@ class DAPF(ThomasAPF):
         self, x: FloatArray, y: FloatArray
     ) -> tuple[FloatArray, FloatArray, FloatArray]:
         """The steering target (:167-318) for users at ``(..., n)``, and whether there is
-        one (1.0) or the pull is nothing (0.0).
-
-        The search holds a ``V x V`` table of vertex pairs per user: rows of trials are
-        searched a chunk at a time, so that a room of a thousand corners in a batch of a
-        hundred trials needs tens of megabytes, not tens of gigabytes."""
-        n, v = self.corner_x.shape
-        rows_x = np.reshape(x, (-1, n))
-        rows_y = np.reshape(y, (-1, n))
-        chunk = max(1, PAIR_TABLE_CELLS // (n * v * v))
-        if len(rows_x) <= chunk:
-            return self._steering_target(x, y)
-        parts = [
-            self._steering_target(rows_x[i : i + chunk], rows_y[i : i + chunk])
-            for i in range(0, len(rows_x), chunk)
-        ]
-        tx, ty, found = (
-            np.concatenate([p[k] for p in parts]).reshape(np.shape(x)) for k in range(3)
+        one (1.0) or the pull is nothing (0.0)."""
+        n = self.corner_x.shape[0]
+        rows_x = np.ascontiguousarray(np.reshape(x, (-1, n)), dtype=np.float64)
+        rows_y = np.ascontiguousarray(np.reshape(y, (-1, n)), dtype=np.float64)
+        best, pair, up_b, down_b = widest_rectangles(
+            self.corner_x, self.corner_y, self.corners, rows_x, rows_y
         )
-        return tx, ty, found
-
-    def _steering_target(
-        self, x: FloatArray, y: FloatArray
-    ) -> tuple[FloatArray, FloatArray, FloatArray]:
-        dy = self.corner_y - y[..., None]  # (..., n, V): every vertex's y offset from the target
-        above = self.corner_valid & (dy >= 0)
-        up_c = np.where(above, dy, np.inf)
-        down_c = np.where(self.corner_valid & ~above, dy, -np.inf)
-        # up[l, r] (down[l, r]): nearest offset above (below) among vertices l..r.
-        up = np.minimum.accumulate(np.where(self.in_range, up_c[..., None, :], np.inf), -1)
-        down = np.maximum.accumulate(np.where(self.in_range, down_c[..., None, :], -np.inf), -1)
-        dx = self.corner_x - x[..., None]  # (..., n, V)
-        ok = self.pair_ok & (dx[..., :, None] <= 0) & (dx[..., None, :] >= 0)
-        ok &= (up < np.inf) & (down > -np.inf)
-        area = np.where(ok, np.where(ok, up - down, 0.0) * self.width, -1.0)
-        v = self.corner_x.shape[-1]
-        flat = area.reshape(-1, v * v)
-        best = flat.max(axis=-1)
-        last = v * v - 1 - np.argmax(flat[:, ::-1] == best[:, None], axis=-1)
-        rows_i = np.arange(len(last))
-        up_b = up.reshape(-1, v * v)[rows_i, last].reshape(x.shape)
-        down_b = down.reshape(-1, v * v)[rows_i, last].reshape(x.shape)
-        found = (best >= 0).reshape(x.shape)
-        last = last.reshape(x.shape)
-        x_lo = self.corner_x[self.users, last // v]
-        x_hi = self.corner_x[self.users, last % v]
+        best, up_b, down_b = (a.reshape(np.shape(x)) for a in (best, up_b, down_b))
+        found = best >= 0
+        x_lo = self.corner_x[self.users, pair[..., 0]].reshape(np.shape(x))
+        x_hi = self.corner_x[self.users, pair[..., 1]].reshape(np.shape(x))
         rows = np.floor(x_hi - x_lo + 1e-9)  # (int)(RIGHT - LEFT)
         cols = np.floor(up_b - down_b + 1e-9)  # (int)(UP - DOWN)
         found &= (rows >= 1) & (cols >= 1)
