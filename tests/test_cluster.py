@@ -319,6 +319,9 @@ def test_a_redis_that_lost_its_keys_is_filled_again(
     assert client.hget("fairwalk:logs", closed["id"]) == "node-b"
     status, log = a.get(f"/v1/rooms/{closed['id']}/events")
     assert status == 200 and "room_created" in str(log)
+    # The closed room's record too: A sends the request to B, which keeps it.
+    status, record = a.get(f"/v1/rooms/{closed['id']}")
+    assert status == 200 and record["state"] == "closed" and record["id"] == closed["id"]
 
 
 def test_retention_forgets_where_the_deleted_logs_were(redis_url: str) -> None:
@@ -338,3 +341,37 @@ def test_retention_forgets_where_the_deleted_logs_were(redis_url: str) -> None:
             await cluster.stop()
 
     assert asyncio.run(go()) == {"rm_c": "node-y"}
+
+
+def test_a_process_back_on_its_data_dir_clears_its_earlier_lifes_placements(
+    redis_url: str,
+) -> None:
+    # A process killed with its rooms open, started again on the same data dir under a new
+    # (random) node id: its store holds those rooms, now interrupted. Their placements
+    # under the dead id would read as interrupted in the directory for good; its first
+    # heartbeat drops them, and says its store now keeps their logs.
+    from server.shell.cluster import LOGS, ROOMS, Cluster
+
+    async def go() -> tuple[dict[str, str], dict[str, str]]:
+        cluster = Cluster(
+            redis_url, "node-new", "http://127.0.0.1:1", "ws://127.0.0.1:1",
+            lambda: (["rm_open"], 1), logs=lambda: ["rm_old", "rm_open"],
+        )  # fmt: skip
+        try:
+            await cluster.redis.hset(
+                ROOMS, mapping={"rm_old": "node-dead", "rm_other": "node-b", "rm_x": "node-dead"}
+            )
+            await cluster.redis.hset(LOGS, mapping={"rm_old": "node-dead", "rm_x": "node-dead"})
+            await cluster.start()
+            placed = await cluster.redis.hgetall(ROOMS)
+            logs = await cluster.redis.hgetall(LOGS)
+            return {str(k): str(v) for k, v in placed.items()}, {
+                str(k): str(v) for k, v in logs.items()
+            }
+        finally:
+            await cluster.stop()
+
+    placed, logs = asyncio.run(go())
+    # Another process's rooms, and a dead process's that this store never held, stay.
+    assert placed == {"rm_open": "node-new", "rm_other": "node-b", "rm_x": "node-dead"}
+    assert logs == {"rm_old": "node-new", "rm_open": "node-new", "rm_x": "node-dead"}

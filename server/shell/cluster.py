@@ -141,18 +141,23 @@ class Cluster:
             # and where our rooms' logs are, so they can still be exported; until that has
             # gone through, every beat tries again.
             self._republish = True
+        held: set[str] = set()
         if self._republish:
             for row in self.spaces() if self.spaces is not None else []:
                 self._share(r, row)
             logged = self.logs() if self.logs is not None else []
             for i in range(0, len(logged), 1000):  # a long history in bounded commands
                 r.hset(LOGS, items=[x for k in logged[i : i + 1000] for x in (k, self.node_id)])
+            # A room whose log this process keeps was held here, in this life or (on the
+            # same data dir, under another node id) an earlier one: a placement of it that
+            # is not open here now is stale, and would read as interrupted for good.
+            held = set(logged)
             self._republish = False
         placed: dict[str, str] = r.hgetall(ROOMS)  # type: ignore[assignment]
         # This process's rooms read after the hash: a room made meanwhile is in neither
         # (or both), never taken for one that closed.
         rooms = set(self._local()[0])
-        gone = [k for k, n in placed.items() if n == self.node_id and k not in rooms]
+        gone = [k for k, n in placed.items() if k not in rooms and (n == self.node_id or k in held)]
         missing = [k for k in rooms if placed.get(k) != self.node_id]
         if gone:
             r.hdel(ROOMS, *gone)

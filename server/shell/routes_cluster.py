@@ -63,9 +63,10 @@ async def cluster_view(svc: ServiceDep, _: ReaderDep) -> ClusterView:
 async def elsewhere(
     svc: Service, room_id: str, path: str, *, of_log: bool = False
 ) -> RedirectResponse | None:
-    """A 307 to the process that holds ``room_id`` (with ``of_log``, that keeps its log), or
-    None if no other process has it; a room whose process is gone is a 503
-    ``room_interrupted`` naming that process (``log_unavailable`` for a log)."""
+    """A 307 to the process that holds ``room_id`` (with ``of_log``, that keeps its log and
+    its record, closed or not), or None if no other process has it; a room whose process
+    is gone is a 503 ``room_interrupted`` naming that process (``log_unavailable`` for a
+    log or a record)."""
     if svc.cluster is None:
         return None
     try:

@@ -220,7 +220,7 @@ async def _local_rooms(
 @router.get(
     "/{room_id}",
     response_model=RoomView,
-    responses={307: {"description": "the room is on another process"}},
+    responses={307: {"description": "the room is, or was, on another process"}},
 )
 async def get_room(room_id: str, svc: ServiceDep, _: ReaderDep) -> RoomView | RedirectResponse:
     live = svc.rooms.get(room_id)
@@ -231,6 +231,10 @@ async def get_room(room_id: str, svc: ServiceDep, _: ReaderDep) -> RoomView | Re
         return moved
     row = await asyncio.to_thread(svc.store.room, room_id)
     if row is None:
+        # Closed on another process: its record is kept there, with its log.
+        moved = await elsewhere(svc, room_id, f"/v1/rooms/{room_id}", of_log=True)
+        if moved is not None:
+            return moved
         raise HTTPException(404, f"no room {room_id}")
     return RoomView.model_validate(row)
 
