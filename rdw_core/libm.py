@@ -1,5 +1,5 @@
 """The C library's sin, cos, arctan2, arccos, tanh and power as numpy ufuncs, the same bits
-on every x86-64 CPU.
+on every x86-64 CPU with AVX2 and FMA (and sinc from that sin).
 
 numpy picks the loop of each of these by the CPU it runs on: its ``__cpu_targets_info__``
 lists an AVX-512 (``X86_V4``) loop for every one, and on such a CPU they are SVML's
@@ -14,6 +14,11 @@ each one as a scalar call to libm; it would vectorise them only with Intel's SVM
 them equal to Python's ``math`` functions, bit for bit. They take and give what numpy's do
 (arrays of any shape, broadcasting, ``out=``), in float64, and cost the same per call.
 
+The C library chooses too, less: glibc has FMA variants of these functions, which every
+CPU with AVX2 gets, AVX-512 ones included. A CPU without FMA, or another C library (another
+base image), can still round some arguments otherwise; a test on one machine cannot see
+that, since Python's ``math`` calls the same functions.
+
 Exact ufuncs (arithmetic, sqrt, hypot, comparisons, minimum and maximum) need no such care;
 tests/test_libm.py also checks that ``rdw_core`` and ``rdw_sim`` call none of numpy's
 CPU-dependent ones.
@@ -22,6 +27,9 @@ CPU-dependent ones.
 from __future__ import annotations
 
 import math
+
+import numpy as np
+import numpy.typing as npt
 
 from rdw_core.compiled import ufunc
 
@@ -58,4 +66,12 @@ def power(x: float, y: float) -> float:
     return float(x**y)  # numba compiles a float ** float to the C library's pow
 
 
-__all__ = ["arccos", "arctan2", "cos", "power", "sin", "tanh"]
+def sinc(x: npt.ArrayLike) -> npt.NDArray[np.float64]:
+    """numpy's ``sinc``, ``sin(pi x) / (pi x)``, written as numpy writes it (so the same bits
+    where numpy's sin is the C library's) with this module's sin."""
+    y = np.pi * np.asarray(x, dtype=np.float64)
+    y = np.where(y, y, np.finfo(np.float64).eps)
+    return np.asarray(sin(y) / y)
+
+
+__all__ = ["arccos", "arctan2", "cos", "power", "sin", "sinc", "tanh"]

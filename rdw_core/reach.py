@@ -76,7 +76,7 @@ def displacement_window(
     s_near = speed * duration / params.gain_t_max
     s_max = speed * duration / params.gain_t_min
     x_max = np.minimum(s_near / (2.0 * params.min_radius), np.pi)
-    s_min = s_near * np.sinc(x_max / np.pi)
+    s_min = s_near * libm.sinc(x_max / np.pi)
     return s_near, s_min, s_max, x_max
 
 
@@ -199,7 +199,7 @@ def _discrete_half_angle(s: FloatArray, s_near: FloatArray, params: ControllerPa
     """
     radii = np.unique(1.0 / np.abs(params.curvatures[:-1]))
     halves = s_near[..., None] / (2.0 * radii)  # (G, 1, K)
-    chords = np.where(halves <= np.pi, s_near[..., None] * np.sinc(halves / np.pi), np.inf)
+    chords = np.where(halves <= np.pi, s_near[..., None] * libm.sinc(halves / np.pi), np.inf)
     pick = np.argmin(np.abs(chords - s[..., None]), axis=-1)
     return np.asarray(
         np.take_along_axis(

@@ -32,7 +32,12 @@ EXACT = {
     "argmax", "argmin",
 }  # fmt: skip
 # BLAS picks its kernel, and the order of its sums, by the CPU.
-BLAS = {"dot", "matmul", "inner", "vdot", "tensordot", "linalg"}
+BLAS = {
+    "dot", "matmul", "inner", "vdot", "vecdot", "matvec", "vecmat", "tensordot", "linalg",
+    "convolve", "correlate", "cov", "corrcoef", "polyfit",
+}  # fmt: skip
+# numpy functions written over the inexact ufuncs.
+WRAPPERS = {"sinc", "angle", "hanning", "hamming", "blackman", "kaiser", "i0"}
 
 ONE = [
     (libm.sin, math.sin), (libm.cos, math.cos), (libm.arccos, math.acos),
@@ -78,13 +83,16 @@ def test_two_argument_functions_are_the_c_librarys(fast: np.ufunc, slow: object)
     x = _arguments(rng)
     y = rng.permutation(x)
     if fast is libm.power:
-        x, y = np.abs(x), rng.uniform(-3.0, 3.0, x.size)
+        # Positive bases, and negative and zero ones with whole exponents.
+        whole = rng.integers(-4, 5, 2_000).astype(np.float64)
+        x = np.concatenate([np.abs(x), rng.uniform(-3.0, 0.0, 2_000), np.zeros(2_000)])
+        y = np.concatenate([rng.uniform(-3.0, 3.0, x.size - 4_000), whole, whole])
     with np.errstate(all="ignore"):
         got = fast(y, x) if fast is libm.arctan2 else fast(x, y)
     pairs = zip(y, x, strict=True) if fast is libm.arctan2 else zip(x, y, strict=True)
     want = np.array([_math_or_nan(slow, float(a), float(b)) for a, b in pairs])
     finite = np.isfinite(want)
-    assert finite.mean() > 0.9
+    assert finite.mean() > 0.85
     assert _same_bits(got[finite], want[finite])
 
 
@@ -92,7 +100,7 @@ def test_they_behave_as_numpys_ufuncs() -> None:
     a = np.linspace(-1.0, 1.0, 12).reshape(3, 4)
     out = np.empty_like(a)
     libm.cos(a, out=out)
-    assert np.array_equal(out, np.cos(a))  # on this CPU numpy's loop is the C library's too
+    assert _same_bits(out, np.array([math.cos(v) for v in a.ravel()]).reshape(3, 4))
     assert libm.arctan2(a, np.ones(4)).shape == (3, 4)
     assert isinstance(libm.sin(0.25), np.floating)
     with np.errstate(invalid="ignore"):
@@ -105,48 +113,84 @@ def _literal(node: ast.expr) -> bool:
     )
 
 
-def _calls(path: Path) -> list[str]:
-    """Where a module calls a CPU-dependent numpy function, as 'file:line name'."""
-    found = []
-    tree = ast.parse(path.read_text(), str(path))
-    for node in ast.walk(tree):
+def test_sinc_is_numpys_formula_on_the_c_librarys_sin() -> None:
+    z = np.concatenate([np.random.default_rng(3).uniform(-3.0, 3.0, 10_000), [0.0, -0.0, 1.0]])
+    y = np.pi * z
+    y = np.where(y, y, np.finfo(np.float64).eps)
+    want = np.array([math.sin(v) for v in y]) / y
+    assert _same_bits(libm.sinc(z), want)
+    assert libm.sinc(0.0) == 1.0 and libm.sinc(np.zeros((2, 3))).shape == (2, 3)
+
+
+def _calls(source: str, where: str) -> list[str]:
+    """Where a module calls a CPU-dependent numpy function, as 'where:line name'."""
+    banned = INEXACT | BLAS | WRAPPERS
+    found: list[tuple[int, str]] = []
+    for node in ast.walk(ast.parse(source, where)):
         name = None
-        if isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name):
-            if node.value.id == "np" and node.attr in INEXACT | BLAS:
-                name = f"np.{node.attr}"
-        elif isinstance(node, ast.BinOp) and isinstance(node.op, ast.MatMult):
+        if (
+            isinstance(node, ast.Attribute)
+            and isinstance(node.value, ast.Name)
+            and node.value.id in ("np", "numpy")
+            and node.attr in banned
+        ):
+            name = f"np.{node.attr}"
+        elif isinstance(node, ast.ImportFrom) and (node.module or "").startswith("numpy"):
+            whole = set((node.module or "").split(".")) & banned  # numpy.linalg, say
+            hits = [a.name for a in node.names if whole or a.name in banned | {"*"}]
+            name = f"from {node.module} import {', '.join(hits)}" if hits else None
+        elif isinstance(node, ast.BinOp | ast.AugAssign) and isinstance(node.op, ast.MatMult):
             name = "@"
         elif isinstance(node, ast.BinOp) and isinstance(node.op, ast.Pow):
             # A literal exponent of 2 is numpy's exact square, and a power of two
             # literals is Python's; any other power rounds by the CPU.
-            square = isinstance(node.right, ast.Constant) and node.right.value in (2, 2.0)
-            if not square and not (_literal(node.left) and _literal(node.right)):
+            if not _square(node.right) and not (_literal(node.left) and _literal(node.right)):
                 name = "**"
+        elif isinstance(node, ast.AugAssign) and isinstance(node.op, ast.Pow):
+            name = None if _square(node.value) else "**="
+        elif isinstance(node, ast.Call) and isinstance(node.func, ast.Name):
+            if node.func.id == "pow" and not all(_literal(a) for a in node.args):
+                name = "pow"
+        elif isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute):
+            if node.func.attr == "dot":
+                name = ".dot"
+            # einsum's optimize hands its sums to BLAS.
+            optimize = [k.value for k in node.keywords if k.arg == "optimize"]
+            off = [v for v in optimize if isinstance(v, ast.Constant) and v.value is False]
+            if node.func.attr == "einsum" and optimize and not off:
+                name = "einsum(optimize=...)"
         if name:
-            found.append(f"{path.relative_to(ROOT)}:{getattr(node, 'lineno', '?')} {name}")
-    return found
+            line = getattr(node, "lineno", 0)
+            found.append((line, f"{where}:{line} {name}"))
+    return [hit for _, hit in sorted(found)]
+
+
+def _square(node: ast.expr) -> bool:
+    return isinstance(node, ast.Constant) and node.value in (2, 2.0)
 
 
 def test_controller_and_simulator_call_no_cpu_dependent_numpy_function() -> None:
     files = sorted((ROOT / "rdw_core").rglob("*.py")) + sorted((ROOT / "rdw_sim").rglob("*.py"))
     files.remove(ROOT / "rdw_core" / "libm.py")  # compiled by numba: its ** is libm's pow
     assert len(files) > 10
-    found = [hit for f in files for hit in _calls(f)]
+    found = [hit for f in files for hit in _calls(f.read_text(), str(f.relative_to(ROOT)))]
     assert found == [], "use rdw_core.libm (or an ordered sum) instead:\n" + "\n".join(found)
 
 
-def test_the_scan_would_see_each_kind_of_call(tmp_path: Path) -> None:
-    sample = ROOT / "tests" / "_libm_sample.py"
-    try:
-        sample.write_text(
-            "import numpy as np\nx = np.cos(1.0) + np.arctan2(1, 2)\ny = a @ b\n"
-            "z = d ** 2.5\nw = np.linalg.norm(x)\nv = d ** 2\nu = 2.0**-53\n"
-        )
-        hits = [h.split()[-1] for h in _calls(sample)]
-    finally:
-        sample.unlink()
-    assert hits.count("np.cos") == 1 and "np.arctan2" in hits and "@" in hits
-    assert "**" in hits and "np.linalg" in hits and len(hits) == 5
+def test_the_scan_would_see_each_kind_of_call() -> None:
+    sample = (
+        "import numpy as np\nimport numpy\nfrom numpy import sinh, sqrt\n"
+        "from numpy.linalg import norm\nx = np.cos(1.0) + np.arctan2(1, 2)\ny = a @ b\n"
+        "z = d ** 2.5\nw = np.linalg.norm(x)\nv = d ** 2\nu = 2.0**-53\nt = numpy.exp(v)\n"
+        "s = np.sinc(v)\nr = pow(v, 1.5)\nq = a.dot(b)\nv **= 3\nv **= 2\na @= b\n"
+        "p = np.einsum('ij,jk->ik', a, b, optimize=True)\no = np.einsum('ij,ij->i', a, a)\n"
+    )
+    hits = [h.split(" ", 1)[-1] for h in _calls(sample, "sample")]
+    assert hits == [
+        "from numpy import sinh", "from numpy.linalg import norm", "np.arctan2", "np.cos",
+        "@", "**", "np.linalg", "np.exp", "np.sinc", "pow", ".dot", "**=", "@",
+        "einsum(optimize=...)",
+    ]  # fmt: skip
 
 
 def test_the_lists_cover_every_cpu_dependent_loop_numpy_has() -> None:

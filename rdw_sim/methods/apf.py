@@ -48,6 +48,8 @@ def widest_rectangles(
     for t in range(rows):
         for u in range(n):
             px, py = x[t, u], y[t, u]
+            if math.isnan(px) or math.isnan(py):
+                continue  # no pair straddles it (the reference's comparisons all fail)
             for lo in range(corners[u]):
                 if corner_x[u, lo] - px > 0:
                     break  # sorted by x: no later corner lies left of the point

@@ -152,7 +152,6 @@ class Cluster:
             # same data dir, under another node id) an earlier one: a placement of it that
             # is not open here now is stale, and would read as interrupted for good.
             held = set(logged)
-            self._republish = False
         placed: dict[str, str] = r.hgetall(ROOMS)  # type: ignore[assignment]
         # This process's rooms read after the hash: a room made meanwhile is in neither
         # (or both), never taken for one that closed.
@@ -165,6 +164,7 @@ class Cluster:
             items = [x for k in missing for x in (k, self.node_id)]
             r.hset(ROOMS, items=items)
             r.hset(LOGS, items=items)
+        self._republish = False  # all of it went through: a beat that failed midway retries
 
     def _beat_loop(self) -> None:
         while not self._stopping.wait(self.heartbeat):
