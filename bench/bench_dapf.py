@@ -1,7 +1,7 @@
 """DAPF's steering-target search in rooms of many corners (a benchmark, not a test).
 
-The compiled search (``rdw_sim.methods.apf.widest_rectangles``) against the pair-table
-reference it replaced (``widest_rectangles_reference``), on the same points, checked
+The compiled search (``rdw_sim.methods.kernels.widest_rectangles``) against the pair-table
+reference it replaced (``apf.widest_rectangles_reference``), on the same points, checked
 equal; then one DAPF trial of one user in a disc of 1,000 corners, in simulated seconds
 per wall second.
 Run: .venv/bin/python bench/bench_dapf.py
@@ -17,7 +17,7 @@ import numpy as np
 from rdw_core.params import ControllerParams
 from rdw_sim import SimConfig, simulate
 from rdw_sim.batch import Batch
-from rdw_sim.methods import apf
+from rdw_sim.methods import apf, kernels
 from tests.spaces import disc
 
 
@@ -41,10 +41,10 @@ def main() -> None:
         x = rng.uniform(-2.5, 2.5, (4, 1))
         y = rng.uniform(-2.5, 2.5, (4, 1))
         args = (m.corner_x, m.corner_y, m.corners, x, y)
-        got = apf.widest_rectangles(*args)
+        got = kernels.widest_rectangles(*args)
         want = apf.widest_rectangles_reference(*args)
         assert np.array_equal(got[0], want[0]), "the kernel's areas are not the reference's"
-        fast = _best_of(apf.widest_rectangles, args, 5)
+        fast = _best_of(kernels.widest_rectangles, args, 5)
         slow = _best_of(apf.widest_rectangles_reference, args, 5)
         print(
             f"{corners:5d} corners: kernel {fast * 1e3:9.3f} ms, pair table {slow * 1e3:9.3f} ms"

@@ -27,43 +27,64 @@ CPU-dependent ones.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 
-from rdw_core.compiled import ufunc
 
-
-@ufunc("float64(float64)")
-def sin(x: float) -> float:
+def _sin(x: float) -> float:
     return math.sin(x)
 
 
-@ufunc("float64(float64)")
-def cos(x: float) -> float:
+def _cos(x: float) -> float:
     return math.cos(x)
 
 
-@ufunc("float64(float64, float64)")
-def arctan2(y: float, x: float) -> float:
+def _arctan2(y: float, x: float) -> float:
     return math.atan2(y, x)
 
 
-@ufunc("float64(float64)")
-def arccos(x: float) -> float:
+def _arccos(x: float) -> float:
     # Python's math.acos raises outside [-1, 1]; compiled, it returns NaN there, as numpy's
     # arccos does.
     return math.acos(x)
 
 
-@ufunc("float64(float64)")
-def tanh(x: float) -> float:
+def _tanh(x: float) -> float:
     return math.tanh(x)
 
 
-@ufunc("float64(float64, float64)")
-def power(x: float, y: float) -> float:
+def _power(x: float, y: float) -> float:
     return float(x**y)  # numba compiles a float ** float to the C library's pow
+
+
+_ONE, _TWO = "float64(float64)", "float64(float64, float64)"
+_SOURCES: dict[str, tuple[str, Any]] = {
+    "sin": (_ONE, _sin), "cos": (_ONE, _cos), "arctan2": (_TWO, _arctan2),
+    "arccos": (_ONE, _arccos), "tanh": (_ONE, _tanh), "power": (_TWO, _power),
+}  # fmt: skip
+
+
+def __getattr__(name: str) -> np.ufunc:
+    """``libm.sin`` and the others, compiled (or loaded from numba's cache) on first use:
+    numba costs half a second to import, which processes that never call one (the
+    service's own, bots, the command line) should not pay."""
+    if name not in _SOURCES:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    from rdw_core.compiled import ufunc
+
+    signature, fn = _SOURCES[name]
+    made = ufunc(signature)(fn)
+    globals()[name] = made
+    return made
+
+
+def compile_all() -> None:
+    """Compile (or load) every ufunc now: the decision workers' forkserver calls it, so
+    that no worker's first decision waits for it."""
+    for name in _SOURCES:
+        __getattr__(name)
 
 
 def sinc(x: npt.ArrayLike) -> npt.NDArray[np.float64]:
@@ -71,7 +92,5 @@ def sinc(x: npt.ArrayLike) -> npt.NDArray[np.float64]:
     where numpy's sin is the C library's) with this module's sin."""
     y = np.pi * np.asarray(x, dtype=np.float64)
     y = np.where(y, y, np.finfo(np.float64).eps)
+    sin: np.ufunc = globals().get("sin") or __getattr__("sin")
     return np.asarray(sin(y) / y)
-
-
-__all__ = ["arccos", "arctan2", "cos", "power", "sin", "sinc", "tanh"]

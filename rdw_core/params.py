@@ -9,7 +9,6 @@ from typing import Literal
 import numpy as np
 import numpy.typing as npt
 
-from rdw_core import libm
 from rdw_core.errors import InvalidParamsError
 
 FloatArray = npt.NDArray[np.float64]
@@ -82,7 +81,9 @@ def _candidate_curvatures(k: int, min_radius: float) -> FloatArray:
     i = np.arange(1, 2 * k + 1)
     # +1, -1, +1, ...: a sign, not numpy's power (whose loop depends on the CPU).
     sign = np.where(i % 2 == 1, 1.0, -1.0)
-    alpha = sign / libm.cos(np.pi / (2 * k) * np.floor((i - 1) / 2))
+    # math.cos is the C library's, as rdw_core.libm's is, without numba for 2k numbers.
+    angles = np.pi / (2 * k) * np.floor((i - 1) / 2)
+    alpha = sign / np.array([math.cos(a) for a in angles.tolist()])
     curv = np.empty(2 * k + 1)
     curv[:-1] = 1.0 / (alpha * min_radius)
     curv[-1] = 0.0

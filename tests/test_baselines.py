@@ -14,7 +14,7 @@ from rdw_core.params import ControllerParams
 from rdw_core.space import PhysicalSpace
 from rdw_sim import SimConfig
 from rdw_sim.batch import Batch
-from rdw_sim.methods import SteeringMethod, apf, make_method
+from rdw_sim.methods import SteeringMethod, apf, kernels, make_method
 from rdw_sim.methods.apf import DAPF, ThomasAPF
 from rdw_sim.methods.forces import r2g_headings, rooms_of
 from rdw_sim.methods.steer_to import S2C, S2O, ZigZag
@@ -745,7 +745,7 @@ def test_dapf_rectangle_kernel_is_the_pair_table_search(corners: int) -> None:
     m.corner_x[1, : m.corners[1]] = np.round(m.corner_x[1, : m.corners[1]])  # equal x
     x = rng.uniform(-4.0, 4.0, (200, 3))
     y = rng.uniform(-4.0, 4.0, (200, 3))
-    got = apf.widest_rectangles(m.corner_x, m.corner_y, m.corners, x, y)
+    got = kernels.widest_rectangles(m.corner_x, m.corner_y, m.corners, x, y)
     want = apf.widest_rectangles_reference(m.corner_x, m.corner_y, m.corners, x, y)
     np.testing.assert_array_equal(got[0], want[0])
     has = want[0] >= 0

@@ -9,7 +9,6 @@ import math
 import numpy as np
 
 from rdw_core import libm
-from rdw_core.compiled import njit
 from rdw_core.params import FloatArray
 from rdw_sim.batch import Batch
 from rdw_sim.methods.base import IndexArray, SteeringMethod
@@ -25,58 +24,13 @@ from rdw_sim.methods.forces import (
 )
 
 
-@njit(nogil=True)
-def widest_rectangles(
-    corner_x: FloatArray, corner_y: FloatArray, corners: IndexArray, x: FloatArray, y: FloatArray
-) -> tuple[FloatArray, IndexArray, FloatArray, FloatArray]:
-    """DAPF's rectangle search (DynamicAPF_Redirector.cs:227-287) for points ``(rows, n)``.
-
-    User ``u``'s room has ``corners[u]`` corners, sorted by x, in ``corner_x[u]`` and
-    ``corner_y[u]``. Over pairs ``l < r`` that straddle the point in x (``x_l <= x <=
-    x_r``), ``up`` and ``down`` are the nearest y offsets at or above and below it among
-    corners ``l..r``; the pair with both has area ``(up - down) (x_r - x_l)``, and the
-    largest wins, the last of equals in the order of ``(l, r)``.
-
-    Gives the area (-1 where no pair has both), ``l``, ``r`` and their ``up`` and ``down``.
-    A pass over ``r`` per ``l`` keeps the running nearest ones, so no V x V table is built.
-    """
-    rows, n = x.shape
-    best = np.full((rows, n), -1.0)
-    pair = np.zeros((rows, n, 2), dtype=np.int64)
-    up_best = np.full((rows, n), np.inf)
-    down_best = np.full((rows, n), -np.inf)
-    for t in range(rows):
-        for u in range(n):
-            px, py = x[t, u], y[t, u]
-            if math.isnan(px) or math.isnan(py):
-                continue  # no pair straddles it (the reference's comparisons all fail)
-            for lo in range(corners[u]):
-                if corner_x[u, lo] - px > 0:
-                    break  # sorted by x: no later corner lies left of the point
-                up, down = np.inf, -np.inf
-                for hi in range(lo, corners[u]):
-                    dy = corner_y[u, hi] - py
-                    if dy >= 0:
-                        up = min(up, dy)
-                    else:
-                        down = max(down, dy)
-                    if hi == lo or corner_x[u, hi] - px < 0:
-                        continue
-                    if up < np.inf and down > -np.inf:
-                        area = (up - down) * (corner_x[u, hi] - corner_x[u, lo])
-                        if area >= best[t, u]:
-                            best[t, u] = area
-                            pair[t, u, 0], pair[t, u, 1] = lo, hi
-                            up_best[t, u], down_best[t, u] = up, down
-    return best, pair, up_best, down_best
-
-
 def widest_rectangles_reference(
     corner_x: FloatArray, corner_y: FloatArray, corners: IndexArray, x: FloatArray, y: FloatArray
 ) -> tuple[FloatArray, IndexArray, FloatArray, FloatArray]:
-    """:func:`widest_rectangles` over a table of every pair, ``(rows, n, V, V)``, in numpy:
-    the reference the kernel is tested against (tests/test_baselines.py), and timed against
-    (bench/bench_sim.py). Where no pair has both, (l, r), up and down are another pair's."""
+    """:func:`rdw_sim.methods.kernels.widest_rectangles` over a table of every pair,
+    ``(rows, n, V, V)``, in numpy: the reference the kernel is tested against
+    (tests/test_baselines.py), and timed against (bench/bench_dapf.py). Where no pair has
+    both, (l, r), up and down are another pair's."""
     v = corner_x.shape[1]
     idx = np.arange(v)
     valid = idx < corners[:, None]
@@ -268,6 +222,8 @@ class DAPF(ThomasAPF):
         n = self.corner_x.shape[0]
         rows_x = np.ascontiguousarray(np.reshape(x, (-1, n)), dtype=np.float64)
         rows_y = np.ascontiguousarray(np.reshape(y, (-1, n)), dtype=np.float64)
+        from rdw_sim.methods.kernels import widest_rectangles  # numba: imported on first use
+
         best, pair, up_b, down_b = widest_rectangles(
             self.corner_x, self.corner_y, self.corners, rows_x, rows_y
         )

@@ -26,7 +26,6 @@ from typing import Any
 
 import numpy as np
 
-from rdw_core.compiled import njit
 from rdw_core.params import ControllerParams, FloatArray
 from rdw_sim.batch import Batch
 from rdw_sim.errors import InvalidSetupError, SimError
@@ -39,25 +38,6 @@ ACTION_SIZE = 3  # g_t, g_r, g_c
 DECISION_INTERVAL = 0.4  # s: 20 frames at OpenRDW2's 50 Hz
 POLICY_FORMAT = "fairwalk-srl-policy/1"
 POLICIES = Path(__file__).parent / "srl_policies"
-
-
-@njit()
-def tanh_layer(h: FloatArray, w: FloatArray, b: FloatArray) -> FloatArray:
-    """``tanh(h @ w + b)`` for ``h`` (rows, in), each sum taken in the order of ``in``.
-
-    Not numpy's ``@``: BLAS picks its kernel, and with it the order of the sums, by the CPU,
-    and one bit of difference in an action changes the trial (see rdw_core/libm.py).
-    """
-    rows, n_in = h.shape
-    n_out = w.shape[1]
-    out = np.empty((rows, n_out))
-    for r in range(rows):
-        for j in range(n_out):
-            acc = 0.0
-            for i in range(n_in):
-                acc += h[r, i] * w[i, j]
-            out[r, j] = math.tanh(acc + b[j])
-    return out
 
 
 class PolicyFileError(SimError, ValueError):
@@ -80,6 +60,8 @@ class SrlPolicy:
         h = np.ascontiguousarray(observations, dtype=np.float64)
         lead = h.shape[:-1]
         h = h.reshape(-1, h.shape[-1])
+        from rdw_sim.methods.kernels import tanh_layer  # numba: imported on first use
+
         for w, b in self.layers:
             h = tanh_layer(h, w, b)
         return h.reshape(*lead, h.shape[-1])
