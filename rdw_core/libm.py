@@ -72,11 +72,16 @@ def __getattr__(name: str) -> np.ufunc:
     service's own, bots, the command line) should not pay."""
     if name not in _SOURCES:
         raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    from rdw_core.compiled import ufunc
+    return _compiled(name)
 
-    signature, fn = _SOURCES[name]
-    made = ufunc(signature)(fn)
-    globals()[name] = made
+
+def _compiled(name: str) -> np.ufunc:
+    made: np.ufunc | None = globals().get(name)
+    if made is None:
+        from rdw_core.compiled import ufunc
+
+        signature, fn = _SOURCES[name]
+        made = globals()[name] = ufunc(signature)(fn)  # later lookups find it at once
     return made
 
 
@@ -84,7 +89,7 @@ def compile_all() -> None:
     """Compile (or load) every ufunc now: the decision workers' forkserver calls it, so
     that no worker's first decision waits for it."""
     for name in _SOURCES:
-        __getattr__(name)
+        _compiled(name)
 
 
 def sinc(x: npt.ArrayLike) -> npt.NDArray[np.float64]:
@@ -92,5 +97,4 @@ def sinc(x: npt.ArrayLike) -> npt.NDArray[np.float64]:
     where numpy's sin is the C library's) with this module's sin."""
     y = np.pi * np.asarray(x, dtype=np.float64)
     y = np.where(y, y, np.finfo(np.float64).eps)
-    sin: np.ufunc = globals().get("sin") or __getattr__("sin")
-    return np.asarray(sin(y) / y)
+    return np.asarray(_compiled("sin")(y) / y)
