@@ -19,6 +19,8 @@ unexport PYTHONDONTWRITEBYTECODE
 # numba compiles the contact kernel into its cache once, here, rather than in every process
 # that first needs it at the same time (the suite starts dozens).
 COMPILE_KERNEL := $(BIN)/python -c "from rdw_core.contact_kernel import compile_now; compile_now()"
+# And the simulator's step, which only the checks and experiments run.
+COMPILE_STEP := $(BIN)/python -c "from rdw_sim.engine import compile_now; compile_now()"
 
 UV_VERSION := 0.13.14
 
@@ -46,11 +48,11 @@ $(TEST_STAMP): pyproject.toml constraints.txt $(BIN)/uv
 	touch $(TEST_STAMP) $(RUN_STAMP)
 
 # What a fresh install needs once more before the suite, done while mypy checks beside it
-# (mypy's first run takes a core for 15 s): the kernel compiled into numba's cache, and the
+# (mypy's first run takes a core for 15 s): the kernels compiled into numba's cache, and the
 # suite collected once, which imports every module it uses and writes their bytecode, so
 # the workers that start together next read it rather than each compiling the same sources.
 WARM := $(VENV)/.warm
-WARM_UP = { $(COMPILE_KERNEL) & kernel=$$!; \
+WARM_UP = { { $(COMPILE_KERNEL) && $(COMPILE_STEP); } & kernel=$$!; \
 	if $(BIN)/pytest --collect-only -q -p no:cacheprovider >$(VENV)/collected.txt; \
 	then wait $$kernel && touch $(WARM); \
 	else tail -40 $(VENV)/collected.txt; wait $$kernel; false; fi; }

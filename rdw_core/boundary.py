@@ -154,7 +154,9 @@ class Clearance:
     Attributes (all float64):
 
     - ``edge_a`` ``(E, 2)`` edge starts, ``edge_d`` ``(E, 2)`` edge vectors,
-      ``edge_n`` ``(E, 2)`` unit normals pointing into the walkable side;
+      ``edge_ends`` ``(E, 4)`` each edge's two ends as the rings give them (start + vector
+      can miss the end by an ulp, and a point test must see a vertex as the same point
+      both times), ``edge_n`` ``(E, 2)`` unit normals pointing into the walkable side;
     - ``offset_a`` ``(E, 2)``: ``edge_a + buffer * edge_n`` (the inner offset segments
       share ``edge_d``);
     - ``reflex`` ``(R, 2)`` the vertices where the walkable region is non-convex;
@@ -171,6 +173,7 @@ class Clearance:
         "buffer",
         "edge_a",
         "edge_d",
+        "edge_ends",
         "edge_len2",
         "edge_n",
         "offset_a",
@@ -207,11 +210,9 @@ class Clearance:
             )
         ]  # fmt: skip
         self._rule_rows = [(float(v[0]), float(v[1])) for v in self.rule_vertices]
-        # Each edge's two ends as the rings give them (start + vector can miss the end by
-        # an ulp, and the one-point test must see a vertex as the same point both times).
+        self.edge_ends = np.ascontiguousarray(np.hstack([corners.pts, corners.next_pts]))
         self._end_rows = [
-            (float(a[0]), float(a[1]), float(b[0]), float(b[1]))
-            for a, b in zip(corners.pts, corners.next_pts, strict=True)
+            (float(ax), float(ay), float(bx), float(by)) for ax, ay, bx, by in self.edge_ends
         ]
         self._core: Polygon | MultiPolygon | None = None  # built on first need (core)
         self._deepest: tuple[float, float, float] | None = None  # likewise (deepest)

@@ -11,28 +11,22 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from types import ModuleType
+from typing import TYPE_CHECKING
 
 import numpy as np
+import numpy.typing as npt
 
 from rdw_core import libm
-from rdw_core.params import ControllerParams
+from rdw_core.params import ControllerParams, FloatArray
 from rdw_core.space import PhysicalSpace
-from rdw_sim.batch import RESET_TURN, RESET_WAIT, Batch, SimConfig
+from rdw_sim.batch import RESET_TURN, Batch, SimConfig
 from rdw_sim.methods import Method, PlanningMethod, SteeringMethod, make_method
 from rdw_sim.methods.base import IndexArray
-from rdw_sim.walker import (
-    TURN,
-    WALK,
-    BoolArray,
-    WalkStep,
-    clip,
-    finish_step,
-    move_on_arc,
-    move_virtual,
-    plan_step,
-    some,
-    turn_toward,
-)
+from rdw_sim.walker import TURN, WALK, BoolArray, WalkStep, some
+
+if TYPE_CHECKING:
+    pass
 
 
 @dataclass(frozen=True)
@@ -74,6 +68,15 @@ def simulate(
     return sim.results()
 
 
+def compile_now() -> None:
+    """Compile (or load from numba's cache) the step's loops for the types they are given,
+    by running two short trials: ``make test`` does this once, before the suite's workers
+    start together and would each compile the same loops."""
+    for method in ("none", "bottleneck"):
+        seeds = np.random.SeedSequence(0).spawn(1)
+        simulate([PhysicalSpace.rectangle(3, 3)], method, seeds, config=SimConfig(distance=5))
+
+
 class Simulation:
     """The lockstep simulation, one :meth:`step` at a time (:func:`simulate` runs it to
     the end; a training environment steps it between its own decisions)."""
@@ -96,6 +99,10 @@ class Simulation:
                 b.rot_gain[i, j] = _rotation_gain(b, self.method.turn_start(b, i, j))
         self.steps = 0
         self.max_steps = int(self.config.max_time / self.config.dt)
+        from rdw_sim import step_kernel  # numba: only where a simulation runs
+
+        self.kernel = step_kernel
+        self.rules = step_kernel.SlotRules.of(b.geo.clearances)
 
     @property
     def done(self) -> bool:
@@ -105,12 +112,18 @@ class Simulation:
     def step(self) -> None:
         b, m = self.batch, self.method
         self.steps += 1
-        moving = b.live[:, None] & (b.phase <= WALK)
-        _walk(b, m, moving)
-        _start_common_resets(b, m, moving)
-        _turn_for_resets(b, m)
-        finished = b.live & ~b.in_reset & (b.virtual > self.config.distance).all(axis=1)
-        if some(finished):
+        k = self.kernel
+        moving = _walk(b, m, k)
+        due, maybe = k.reset_rule(b.px, b.py, b.ph, moving, *self.rules.arrays, self.rules.buffer)
+        if maybe:
+            _start_common_resets(b, m, _undecided_resolved(b, due, k.UNDECIDED))
+        over, resumed = k.turn_in_place(
+            b.ph, b.reset_heading, b.phase, b.in_reset, b.config.turn_rate * b.config.dt
+        )
+        if resumed:
+            _resume(b, m, np.flatnonzero(over))
+        finished, count = k.finishing(b.live, b.in_reset, b.virtual, self.config.distance)
+        if count:
             b.live[finished] = False
             b.end_time[finished] = self.steps * self.config.dt
 
@@ -119,46 +132,49 @@ class Simulation:
         return _results(self.batch, self.steps * self.config.dt)
 
 
-def _walk(b: Batch, m: Method, moving: BoolArray) -> None:
-    """Own motion and its redirection: turn toward the waypoint, or walk to it."""
+def _walk(b: Batch, m: Method, kernel: ModuleType) -> BoolArray:
+    """Own motion and its redirection: turn toward the waypoint, or walk to it. Gives who
+    moved (the users of live trials that are not in a reset)."""
     config, params = b.config, b.params
     dt = config.dt
-    w = plan_step(b.phase, b.vx, b.vy, b.vh, b.tx, b.ty, moving, b.speed, config.turn_rate, dt)
-    g_lo, g_hi = params.gain_t_min, params.gain_t_max
+    moving, rot, adv, started, reached, events = kernel.plan(
+        b.live, b.phase, b.vx, b.vy, b.vh, b.tx, b.ty, b.speed, config.turn_rate, dt
+    )
     if isinstance(m, SteeringMethod):
         # Steering methods see this step's own motion, as OpenRDW's redirectors see the
         # frame's head motion: the user's own (virtual) turn and virtual advance.
-        b.turn_step = w.rot
-        b.walk_advance = w.adv
+        b.turn_step = rot
+        b.walk_advance = adv
         steer, gain = m.steer(b, dt)
-        steer = np.where(moving, steer, 0.0)
-        gain = clip(gain, g_lo, g_hi)
-        s = w.adv / gain
-        b.px += s * libm.cos(b.ph)
-        b.py += s * libm.sin(b.ph)
-        b.ph += w.rot + steer
-        b.injected += np.abs(steer)
+        s, gain = kernel.move_steered(
+            b.px, b.py, b.ph, _full(steer, b), _full(gain, b), moving,
+            params.gain_t_min, params.gain_t_max, rot, adv, b.injected,
+        )  # fmt: skip
     else:
         gain = b.gain
-        s = w.adv / gain
-        b.px, b.py, h2 = move_on_arc(b.px, b.py, b.ph, s, b.kappa)
-        # An own turn under rotation gain g_r (virtual / physical) turns 1 / g_r as far.
-        physical_turn = w.rot / b.rot_gain
-        b.ph = h2 + physical_turn
-        b.injected += np.abs(b.kappa * s) + np.abs(physical_turn - w.rot)
-    b.vx, b.vy, b.vh = move_virtual(b.vx, b.vy, b.vh, w)
-    b.virtual += w.adv
-    b.physical += s
-    b.gain_weighted += w.adv * gain
+        s = kernel.move_planned(b.px, b.py, b.ph, b.kappa, gain, b.rot_gain, rot, adv, b.injected)
+    kernel.move_virtually(
+        b.vx, b.vy, b.vh, b.phase, rot, adv, s, gain, started, reached,
+        b.virtual, b.physical, b.gain_weighted,
+    )  # fmt: skip
     b.step_distance = s
-    b.turn_step = w.rot
-    finish_step(b.phase, w)
+    b.turn_step = rot
+    w = WalkStep(rot, adv, started, reached)
     if isinstance(m, PlanningMethod):
         # A planned rotation gain is for the turn toward a new waypoint only: not for the
         # small turns that correct a drift on the way (plan_step sends drifted walkers
         # back). Steering methods never set one.
-        b.rot_gain[w.started] = 1.0
-    _new_waypoints_and_segments(b, m, w)
+        b.rot_gain[started] = 1.0
+    if events:
+        _new_waypoints_and_segments(b, m, w)
+    return np.asarray(moving)
+
+
+def _full(values: FloatArray, b: Batch) -> FloatArray:
+    """A method's ``(T, n)`` float64 array as the kernels take it."""
+    if values.dtype == np.float64 and values.shape == b.shape:
+        return values
+    return np.asarray(np.broadcast_to(np.asarray(values, dtype=np.float64), b.shape))
 
 
 def _new_waypoints_and_segments(b: Batch, m: Method, w: WalkStep) -> None:
@@ -181,27 +197,17 @@ def _rotation_gain(b: Batch, g: float) -> float:
     return float(np.clip(g, b.params.gain_r_min, b.params.gain_r_max))
 
 
-# Batches of at most this many users test the reset rule pose by pose, in plain Python:
-# numpy's cost per call is most of a step's for one trial (the same rule, the same
-# answers; tests hold the two forms to each other).
-POSE_BY_POSE = 8
+def _undecided_resolved(b: Batch, due: npt.NDArray[np.int8], undecided: int) -> BoolArray:
+    """The reset rule's answers with each UNDECIDED one decided: the point lies within
+    rounding of an edge's line, and shapely's exact predicate says whether it is inside."""
+    for t, j in zip(*np.nonzero(due == undecided), strict=True):
+        due[t, j] = not b.geo.clearances[j].inside(float(b.px[t, j]), float(b.py[t, j]))
+    return np.asarray(due, dtype=bool)
 
 
-def _due(b: Batch) -> BoolArray:
-    """Who is due a reset where they stand, facing where they face."""
-    if b.px.size > POSE_BY_POSE:
-        return np.asarray(b.geo.reset_due(b.px, b.py, b.ph), dtype=bool)
-    due = np.zeros(b.shape, dtype=np.bool_)
-    rows = zip(b.px.tolist(), b.py.tolist(), b.ph.tolist(), strict=True)
-    for i, (xs, ys, hs) in enumerate(rows):
-        for j, (room, x, y, h) in enumerate(zip(b.geo.clearances, xs, ys, hs, strict=True)):
-            due[i, j] = room.reset_due_one(x, y, h)
-    return due
-
-
-def _start_common_resets(b: Batch, m: Method, moving: BoolArray) -> None:
-    """A trial in which any moving user is due starts a common reset for all its users."""
-    due = _due(b) & moving
+def _start_common_resets(b: Batch, m: Method, due: BoolArray) -> None:
+    """A trial in which any moving user is ``due`` starts a common reset for all its
+    users."""
     trial_due = due.any(axis=1) & ~b.in_reset & b.live
     if not some(trial_due):
         return
@@ -242,19 +248,9 @@ def _turn_where_not_due(b: Batch, ts: IndexArray) -> None:
         b.next_gain[t, j] = 1.0
 
 
-def _turn_for_resets(b: Batch, m: Method) -> None:
-    """Resetting users turn in place; a trial resumes when all of its users are done."""
-    resetting = b.phase == RESET_TURN
-    if not some(resetting):
-        return
-    max_turn = b.config.turn_rate * b.config.dt
-    turned, left = turn_toward(b.ph, b.reset_heading, max_turn)
-    b.ph = np.where(resetting, turned, b.ph)
-    b.phase[resetting & (np.abs(left) <= 1e-9)] = RESET_WAIT
-    over = b.in_reset & (b.phase == RESET_WAIT).all(axis=1)
-    if not some(over):
-        return
-    ts = np.nonzero(over)[0]
+def _resume(b: Batch, m: Method, ts: IndexArray) -> None:
+    """Trials ``ts``, whose users have all turned to their reset headings, walk on (the
+    fairness constraint: together, once the last one is done)."""
     # The authors' SeparateSpace_Resetter folds a pending own turn into the reset: a user
     # caught turning toward their waypoint walks off facing it virtually and along the
     # reset heading physically, so the gains planned for that heading apply. Done for

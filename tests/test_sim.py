@@ -15,7 +15,7 @@ from experiments.configs import Configuration
 from experiments.sweep import run_sweep
 from rdw_core.params import ControllerParams
 from rdw_core.space import PhysicalSpace
-from rdw_sim import METHODS, SimConfig, engine, simulate
+from rdw_sim import METHODS, SimConfig, simulate
 from rdw_sim.batch import RESET_TURN, RESET_WAIT, Batch
 from rdw_sim.geometry import SlotGeometry
 from rdw_sim.methods import SteeringMethod, make_method
@@ -155,11 +155,8 @@ def test_r2g_faces_away_from_the_nearest_wall() -> None:
 def test_a_trial_depends_on_its_seed_alone(method: str) -> None:
     # DAPF once told a reset from a step by the shape of the poses, so a batch of one
     # trial (where every reset is all of the batch) walked other paths than in a sweep.
-    # Alone, its two users are tested pose by pose; among five trials (ten users), in
-    # one numpy call: the two forms of the reset rule must agree bit for bit.
     spaces = (SQUARE, PhysicalSpace.rectangle(3, 3))
     seeds = np.random.SeedSequence(4).spawn(5)
-    assert 2 <= engine.POSE_BY_POSE < 2 * len(seeds)
     config = SimConfig(distance=15.0)
     alone = simulate(spaces, method, seeds[:1], P, config)
     together = simulate(spaces, method, seeds, P, config)
