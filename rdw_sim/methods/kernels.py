@@ -1,4 +1,11 @@
-"""The comparison methods' compiled loops: DAPF's rectangle search and SRL's layers.
+"""The comparison methods' compiled loops: the steer-to rule and its S2C and S2O targets,
+DAPF's rectangle search and SRL's layers.
+
+The steering loops do the arithmetic of their numpy reference in :mod:`rdw_sim.methods.
+steer_to` in the same order, element by element (the C library's trigonometry, as
+:mod:`rdw_core.libm`'s), so the two agree to the last bit; tests/test_baselines.py holds
+them to each other. A single trial's step in numpy was a few dozen calls on arrays of one
+element, nearly all of it numpy's cost per call.
 
 Apart from the methods that use them, and imported by those on first use (numba costs
 half a second to import, which processes that never run DAPF or SRL should not pay).
@@ -7,6 +14,7 @@ half a second to import, which processes that never run DAPF or SRL should not p
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 
@@ -78,3 +86,150 @@ def tanh_layer(h: FloatArray, w: FloatArray, b: FloatArray) -> FloatArray:
                 acc += h[r, i] * w[i, j]
             out[r, j] = math.tanh(acc + b[j])
     return out
+
+
+_PI, _TWO_PI = math.pi, 2.0 * math.pi
+_DEGREES, _RADIANS = 180.0 / math.pi, math.pi / 180.0  # np.degrees and np.radians multiply
+WALKING_SPEED = 0.2  # rdw_sim.methods.forces' values (a test holds them equal)
+ROTATING_RATE = 15.0 * math.pi / 180.0
+WALK = 1
+
+
+@njit(inline="always")
+def _signed_bearing(vx: float, vy: float, heading: float) -> float:
+    if vx == 0 and vy == 0:
+        return 0.0  # Unity's Vector3.Angle of a zero vector
+    return (math.atan2(vy, vx) - heading + _PI) % _TWO_PI - _PI
+
+
+@njit(inline="always")
+def _clip(value: float, lo: float, hi: float) -> float:
+    v = value if value >= lo else lo
+    return v if v <= hi else hi
+
+
+@njit(nogil=True)
+def steer_to(
+    px: FloatArray,
+    py: FloatArray,
+    ph: FloatArray,
+    turn_step: FloatArray,
+    walk_advance: FloatArray,
+    live: Any,
+    phase: Any,
+    last_rotation: FloatArray,
+    tx: FloatArray,
+    ty: FloatArray,
+    gain_r_min: float,
+    gain_r_max: float,
+    min_radius: float,
+    dt: float,
+) -> FloatArray:
+    """:meth:`rdw_sim.methods.steer_to.SteerTo.steer` toward targets ``(tx, ty)``: the
+    physical rotation, with ``last_rotation`` updated in place for moving users."""
+    rows, n = px.shape
+    out = np.empty((rows, n))
+    k_hi = 1.0 / min_radius
+    for t in range(rows):
+        for j in range(n):
+            dx, dy = tx[t, j] - px[t, j], ty[t, j] - py[t, j]
+            bearing = _signed_bearing(dx, dy, ph[t, j])
+            dist = math.hypot(dx, dy)
+            steer_dir = 1.0 if bearing > 0 else -1.0
+            turn = -(turn_step[t, j] * _DEGREES)
+            if turn * steer_dir < 0:
+                r = abs(turn * gain_r_min - 1.0)
+            else:
+                r = abs(turn * gain_r_max - 1.0)
+            proposed = steer_dir * r
+            off = abs(bearing) * _DEGREES
+            if off <= 45.0:
+                proposed = proposed * math.sin(90.0 * off / 45.0 * _RADIANS)
+            if dist <= 1.25:
+                proposed = proposed * dist / 1.25
+            final = 0.875 * last_rotation[t, j] + 0.125 * proposed
+            if live[t] and phase[t, j] <= WALK:
+                last_rotation[t, j] = final
+            step = walk_advance[t, j]
+            by_curvature = 0.0
+            if step / dt > WALKING_SPEED:
+                by_curvature = _clip(steer_dir / min_radius, -k_hi, k_hi) * step
+            g = _clip(1.0 + final / max(0.001, turn), gain_r_min, gain_r_max)
+            by_rotation = 0.0
+            if abs(turn_step[t, j]) / dt >= ROTATING_RATE:
+                by_rotation = turn_step[t, j] * (1.0 / g - 1.0)
+            out[t, j] = by_rotation if abs(by_rotation) > abs(by_curvature) else by_curvature
+    return out
+
+
+@njit(nogil=True)
+def s2c_targets(
+    px: FloatArray,
+    py: FloatArray,
+    ph: FloatArray,
+    live: Any,
+    phase: Any,
+    cx: FloatArray,
+    cy: FloatArray,
+    has_temp: Any,
+    temp_x: FloatArray,
+    temp_y: FloatArray,
+    behind: float,
+    temp_distance: float,
+) -> tuple[FloatArray, FloatArray]:
+    """:meth:`rdw_sim.methods.steer_to.S2C.pick_target`, the temporary targets updated in
+    place; ``cx`` and ``cy`` are ``(n,)``."""
+    rows, n = px.shape
+    out_x, out_y = np.empty((rows, n)), np.empty((rows, n))
+    for t in range(rows):
+        for j in range(n):
+            x, y, h = px[t, j], py[t, j], ph[t, j]
+            bearing = _signed_bearing(cx[j] - x, cy[j] - y, h)
+            is_behind = abs(bearing) >= behind
+            moving = live[t] and phase[t, j] <= WALK
+            side = (1.0 if bearing > 0 else -1.0) * (_PI / 2)
+            if moving and is_behind and not has_temp[t, j]:
+                temp_x[t, j] = x + temp_distance * math.cos(h + side)
+                temp_y[t, j] = y + temp_distance * math.sin(h + side)
+            if moving:
+                has_temp[t, j] = is_behind
+            use = is_behind and has_temp[t, j]
+            out_x[t, j] = temp_x[t, j] if use else cx[j]
+            out_y[t, j] = temp_y[t, j] if use else cy[j]
+    return out_x, out_y
+
+
+@njit(nogil=True)
+def s2o_targets(
+    px: FloatArray,
+    py: FloatArray,
+    ph: FloatArray,
+    cx: FloatArray,
+    cy: FloatArray,
+    radius: FloatArray,
+    inside_angle: float,
+) -> tuple[FloatArray, FloatArray]:
+    """:meth:`rdw_sim.methods.steer_to.S2O.pick_target`; ``cx``, ``cy`` and ``radius`` are
+    ``(n,)``."""
+    rows, n = px.shape
+    out_x, out_y = np.empty((rows, n)), np.empty((rows, n))
+    for t in range(rows):
+        for j in range(n):
+            x, y, h, rad = px[t, j], py[t, j], ph[t, j], radius[j]
+            ox, oy = x - cx[j], y - cy[j]
+            d = math.hypot(ox, oy)
+            safe = d if d > 0 else 1.0
+            ux, uy = ox / safe, oy / safe
+            alpha = inside_angle if d < rad else math.acos(_clip(rad / safe, -1.0, 1.0))
+            c, s = math.cos(-alpha), math.sin(-alpha)
+            x1 = cx[j] + rad * (c * ux - s * uy)
+            y1 = cy[j] + rad * (s * ux + c * uy)
+            off1 = abs(_signed_bearing(x1 - x, y1 - y, h))
+            c, s = math.cos(alpha), math.sin(alpha)
+            x2 = cx[j] + rad * (c * ux - s * uy)
+            y2 = cy[j] + rad * (s * ux + c * uy)
+            off2 = abs(_signed_bearing(x2 - x, y2 - y, h))
+            first = off1 <= off2
+            out_x[t, j] = x1 if first else x2
+            out_y[t, j] = y1 if first else y2
+    return out_x, out_y

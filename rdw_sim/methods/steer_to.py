@@ -43,12 +43,18 @@ class SteerTo(SteeringMethod):
     the 1-degree constant weighs as per step here; the smoothing also runs per step.
     """
 
+    # The compiled loops (rdw_sim.methods.kernels); False runs this file's numpy, which they
+    # are tested against.
+    compiled = True
+
     def setup(self, batch: Batch) -> None:
         super().setup(batch)
         self.last_rotation = np.zeros(batch.shape)  # lastRotationApplied, degrees
         centre = self.rooms.centre  # S2CRedirector.cs:19-20, S2ORedirector.cs:15-16
-        self.cx = np.broadcast_to(centre[:, 0], batch.shape)
-        self.cy = np.broadcast_to(centre[:, 1], batch.shape)
+        self.centre_x = np.ascontiguousarray(centre[:, 0])
+        self.centre_y = np.ascontiguousarray(centre[:, 1])
+        self.cx = np.broadcast_to(self.centre_x, batch.shape)
+        self.cy = np.broadcast_to(self.centre_y, batch.shape)
 
     def pick_target(self, batch: Batch) -> tuple[FloatArray, FloatArray]:
         """PickRedirectionTarget: the physical point steered to, ``(T, n)`` each."""
@@ -57,6 +63,15 @@ class SteerTo(SteeringMethod):
     def steer(self, batch: Batch, dt: float) -> tuple[FloatArray, FloatArray]:
         p = batch.params
         tx, ty = self.pick_target(batch)
+        if self.compiled:
+            from rdw_sim.methods import kernels  # numba: imported on first use
+
+            steer = kernels.steer_to(
+                batch.px, batch.py, batch.ph, batch.turn_step, batch.walk_advance, batch.live,
+                batch.phase, self.last_rotation, tx, ty, p.gain_r_min, p.gain_r_max,
+                p.min_radius, dt,
+            )  # fmt: skip
+            return steer, np.ones(batch.shape)
         bearing, dist = bearing_to(batch, tx, ty)
         steer_dir = steering_direction(bearing)
         turn = delta_dir(batch)
@@ -93,6 +108,14 @@ class S2C(SteerTo):
         self.temp_y = np.zeros(batch.shape)
 
     def pick_target(self, batch: Batch) -> tuple[FloatArray, FloatArray]:
+        if self.compiled:
+            from rdw_sim.methods import kernels
+
+            return kernels.s2c_targets(  # type: ignore[no-any-return]
+                batch.px, batch.py, batch.ph, batch.live, batch.phase, self.centre_x,
+                self.centre_y, self.has_temp, self.temp_x, self.temp_y, self.BEHIND,
+                self.TEMP_DISTANCE,
+            )  # fmt: skip
         bearing, _ = bearing_to(batch, self.cx, self.cy)
         behind = np.abs(bearing) >= self.BEHIND
         moving = is_moving(batch)
@@ -129,6 +152,13 @@ class S2O(SteerTo):
         self.radius = np.where(small, size.min(axis=1) / 4.0, 7.5)  # (n,)
 
     def pick_target(self, batch: Batch) -> tuple[FloatArray, FloatArray]:
+        if self.compiled:
+            from rdw_sim.methods import kernels
+
+            return kernels.s2o_targets(  # type: ignore[no-any-return]
+                batch.px, batch.py, batch.ph, self.centre_x, self.centre_y, self.radius,
+                self.INSIDE_ANGLE,
+            )  # fmt: skip
         ox, oy = batch.px - self.cx, batch.py - self.cy  # -userToCenter
         d = np.hypot(ox, oy)
         safe = np.where(d > 0, d, 1.0)
