@@ -20,7 +20,7 @@ from rdw_sim.walker import WALK
 from tests.spaces import disc, holed, irregular, l_shape, square
 
 P = ControllerParams()
-COMPILED = ["s2c", "s2o"]
+COMPILED = ["none", "s2c", "s2o", "zigzag", "thomas-apf"]
 ROOMS: list[Callable[[], PhysicalSpace]] = [square, l_shape, holed, irregular, disc]
 
 
@@ -66,10 +66,14 @@ def test_each_step_is_the_numpy_step(name: str) -> None:
             steer_s, gain_s = slow.steer(b, 0.05)
             np.testing.assert_array_equal(steer_f, steer_s, strict=True)
             np.testing.assert_array_equal(gain_f, gain_s, strict=True)
+            b.due = rng.random(b.shape) < 0.3
+            ts = np.flatnonzero(rng.random(b.shape[0]) < 0.5)
+            heads_f, heads_s = fast.reset_headings(b, ts), slow.reset_headings(b, ts)
+            np.testing.assert_array_equal(heads_f, heads_s, strict=True)
             b.ph = b.ph + steer_f + b.turn_step
             b.px = b.px + b.walk_advance * np.cos(b.ph)
             b.py = b.py + b.walk_advance * np.sin(b.ph)
-        assert np.count_nonzero(steer_f) > 0
+        assert np.count_nonzero(steer_f) > 0 or name == "none"  # none steers nowhere
 
 
 @pytest.mark.parametrize("name", COMPILED)

@@ -70,6 +70,14 @@ class ThomasAPF(SteeringMethod):
 
     def steer(self, batch: Batch, dt: float) -> tuple[FloatArray, FloatArray]:
         fx, fy = self.force(batch, batch.px, batch.py)
+        if self.compiled:
+            from rdw_sim.methods import kernels  # numba: imported on first use
+
+            p = batch.params
+            return kernels.apf_steer(  # type: ignore[no-any-return]
+                batch.ph, batch.turn_step, batch.walk_advance, fx, fy, p.gain_t_max,
+                p.gain_r_min, p.gain_r_max, p.min_radius, dt,
+            )  # fmt: skip
         return apf_steer(batch, fx, fy, dt)
 
 

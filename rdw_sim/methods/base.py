@@ -40,6 +40,9 @@ class SteeringMethod(Method):
     """
 
     name = "none"
+    # The compiled loops (rdw_sim.methods.kernels) where a method has them; False runs the
+    # numpy they are tested against.
+    compiled = True
 
     def setup(self, batch: Batch) -> None:
         self.rooms = rooms_of(batch.geo)
@@ -49,7 +52,16 @@ class SteeringMethod(Method):
         return np.zeros(batch.shape), np.ones(batch.shape)
 
     def force(self, batch: Batch, x: FloatArray, y: FloatArray) -> tuple[FloatArray, FloatArray]:
-        """The unit force direction R2G faces at points ``(..., n)``."""
+        """The unit force direction R2G faces at points ``(rows, n)``."""
+        if self.compiled:
+            from rdw_sim.methods import kernels  # numba: imported on first use
+
+            r, o = self.rooms, self.rooms.obstacles
+            return kernels.thomas_force(  # type: ignore[no-any-return]
+                np.ascontiguousarray(x, dtype=np.float64),
+                np.ascontiguousarray(y, dtype=np.float64),
+                r.wall_rows, r.wall_valid, r.obstacle_rows, o.valid, o.ring_valid, o.present,
+            )  # fmt: skip
         return thomas_force(self.rooms, x, y)
 
     def reset_headings(self, batch: Batch, trials: IndexArray) -> FloatArray:

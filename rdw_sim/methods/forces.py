@@ -94,6 +94,11 @@ class Edges:
         out.present = self.present
         return out
 
+    def rows(self) -> FloatArray:
+        """``ax, ay, dx, dy, len2, left_x, left_y`` of each edge, on a last axis of 7."""
+        parts = (self.ax, self.ay, self.dx, self.dy, self.len2, self.left_x, self.left_y)
+        return np.ascontiguousarray(np.stack(parts, axis=-1))
+
     def from_nearest(
         self, x: FloatArray, y: FloatArray
     ) -> tuple[FloatArray, FloatArray, FloatArray]:
@@ -124,6 +129,10 @@ class OpenRdwRooms:
         self.centre = (lo + hi) / 2  # (n, 2)
         self.size = hi - lo  # (n, 2)
         self.vertices = [np.asarray(s.boundary, dtype=np.float64) for s in spaces]
+        # The edges as the compiled loops read them (rdw_sim.methods.kernels).
+        self.wall_rows = self.walls.rows()[:, 0]  # (n, W, 7)
+        self.wall_valid = np.ascontiguousarray(self.walls.valid[:, 0])
+        self.obstacle_rows = self.obstacles.rows()  # (n, P, K, 7)
 
 
 _ROOMS: weakref.WeakKeyDictionary[SlotGeometry, OpenRdwRooms] = weakref.WeakKeyDictionary()

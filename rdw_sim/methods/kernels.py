@@ -233,3 +233,126 @@ def s2o_targets(
             out_x[t, j] = x1 if first else x2
             out_y[t, j] = y1 if first else y2
     return out_x, out_y
+
+
+_TINY = 1e-12  # rdw_sim.methods.forces' floor of a squared distance
+
+
+@njit()
+def _pairwise_sum(a: FloatArray, n: int) -> float:
+    """numpy's ``add.reduce`` of ``a[:n]``, in its order: pairwise, eight accumulators in
+    blocks of at most 128 (numpy/_core/src/umath/loops_utils.h.src), so that a sum here
+    has the bits of the numpy it replaces."""
+    if n < 8:
+        res = 0.0
+        for i in range(n):
+            res += a[i]
+        return res
+    if n <= 128:
+        r0, r1, r2, r3 = a[0], a[1], a[2], a[3]
+        r4, r5, r6, r7 = a[4], a[5], a[6], a[7]
+        i = 8
+        while i < n - (n % 8):
+            r0 += a[i]
+            r1 += a[i + 1]
+            r2 += a[i + 2]
+            r3 += a[i + 3]
+            r4 += a[i + 4]
+            r5 += a[i + 5]
+            r6 += a[i + 6]
+            r7 += a[i + 7]
+            i += 8
+        res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+        while i < n:
+            res += a[i]
+            i += 1
+        return float(res)
+    half = n // 2
+    half -= half % 8
+    return float(_pairwise_sum(a, half) + _pairwise_sum(a[half:], n - half))
+
+
+@njit(inline="always")
+def _from_nearest(
+    x: float, y: float, ax: float, ay: float, dx: float, dy: float, len2: float
+) -> tuple[float, float, float]:
+    # rdw_sim.methods.forces.Edges.from_nearest for one point and one edge.
+    px, py = x - ax, y - ay
+    u = _clip((px * dx + py * dy) / len2, 0.0, 1.0)
+    rx, ry = px - u * dx, py - u * dy
+    return rx, ry, math.sqrt(rx * rx + ry * ry)
+
+
+@njit(inline="always")
+def _normalised(fx: float, fy: float) -> tuple[float, float]:
+    norm = math.hypot(fx, fy)
+    safe = norm if norm > 0 else 1.0
+    return fx / safe, fy / safe
+
+
+@njit(nogil=True)
+def thomas_force(
+    x: FloatArray, y: FloatArray, walls: FloatArray, wall_valid: Any,
+    obstacles: FloatArray, obstacle_valid: Any, ring_valid: Any, any_obstacle: bool,
+) -> tuple[FloatArray, FloatArray]:  # fmt: skip
+    """:func:`rdw_sim.methods.forces.thomas_force` at points ``(rows, n)``. ``walls`` is
+    ``(n, W, 7)`` (``ax, ay, dx, dy, len2, left_x, left_y`` of each padded edge),
+    ``obstacles`` ``(n, P, K, 7)``; the sums run over the padded edges and rings, as
+    numpy's do, and over the obstacles of every slot where any slot has one."""
+    rows, n = x.shape
+    w, p, k = walls.shape[1], obstacles.shape[1], obstacles.shape[2]
+    out_x, out_y = np.empty((rows, n)), np.empty((rows, n))
+    terms_x, terms_y = np.empty(max(w, p)), np.empty(max(w, p))
+    for t in range(rows):
+        for j in range(n):
+            px, py = x[t, j], y[t, j]
+            for e in range(w):
+                g = walls[j, e]
+                rx, ry, d = _from_nearest(px, py, g[0], g[1], g[2], g[3], g[4])
+                inner = wall_valid[j, e] and rx * g[5] + ry * g[6] > 0
+                inv = 1.0 / max(d * d, _TINY) if inner else 0.0
+                terms_x[e], terms_y[e] = rx * inv, ry * inv
+            fx, fy = _pairwise_sum(terms_x, w), _pairwise_sum(terms_y, w)
+            if any_obstacle:
+                for r in range(p):
+                    best, bx, by, bd = math.inf, 0.0, 0.0, 0.0
+                    first = True
+                    for e in range(k):
+                        g = obstacles[j, r, e]
+                        rx, ry, d = _from_nearest(px, py, g[0], g[1], g[2], g[3], g[4])
+                        key = d if obstacle_valid[j, r, e] else math.inf
+                        if first or key < best:  # np.argmin: the first of equals
+                            best, bx, by, bd, first = key, rx, ry, d, False
+                    inv = 1.0 / max(bd * bd, _TINY) if ring_valid[j, r] else 0.0
+                    terms_x[r], terms_y[r] = bx * inv, by * inv
+                fx = fx + _pairwise_sum(terms_x, p)
+                fy = fy + _pairwise_sum(terms_y, p)
+            out_x[t, j], out_y[t, j] = _normalised(fx, fy)
+    return out_x, out_y
+
+
+@njit(nogil=True)
+def apf_steer(
+    ph: FloatArray, turn_step: FloatArray, walk_advance: FloatArray, fx: FloatArray,
+    fy: FloatArray, gain_t_max: float, gain_r_min: float, gain_r_max: float,
+    min_radius: float, dt: float,
+) -> tuple[FloatArray, FloatArray]:  # fmt: skip
+    """:func:`rdw_sim.methods.forces.apf_steer` by the force directions ``(fx, fy)``: the
+    physical rotation and the translation gain."""
+    rows, n = ph.shape
+    out, gains = np.empty((rows, n)), np.empty((rows, n))
+    k_hi = 1.0 / min_radius
+    for t in range(rows):
+        for j in range(n):
+            h, turn = ph[t, j], turn_step[t, j]
+            steer_dir = 1.0 if _signed_bearing(fx[t, j], fy[t, j], h) > 0 else -1.0
+            g_t = gain_t_max if fx[t, j] * math.cos(h) + fy[t, j] * math.sin(h) < 0 else 1.0
+            g_r = _clip(gain_r_min if turn * steer_dir > 0 else gain_r_max, gain_r_min, gain_r_max)
+            by_rotation = turn * (1.0 / g_r - 1.0) if abs(turn) / dt >= ROTATING_RATE else 0.0
+            step = walk_advance[t, j] / g_t
+            by_curvature = 0.0
+            if step / dt > WALKING_SPEED:
+                by_curvature = _clip(steer_dir / min_radius, -k_hi, k_hi) * step
+            out[t, j] = by_curvature if abs(by_curvature) > abs(by_rotation) else by_rotation
+            gains[t, j] = g_t
+    return out, gains

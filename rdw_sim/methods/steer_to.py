@@ -43,10 +43,6 @@ class SteerTo(SteeringMethod):
     the 1-degree constant weighs as per step here; the smoothing also runs per step.
     """
 
-    # The compiled loops (rdw_sim.methods.kernels); False runs this file's numpy, which they
-    # are tested against.
-    compiled = True
-
     def setup(self, batch: Batch) -> None:
         super().setup(batch)
         self.last_rotation = np.zeros(batch.shape)  # lastRotationApplied, degrees
