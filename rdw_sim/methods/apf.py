@@ -127,9 +127,18 @@ class MessingerAPF(ThomasAPF):
         table[..., 0:2] = 1e6
         for j, r in enumerate(rows):
             table[j, : len(r)] = r
+        self.pieces = table  # (n, M, 5), as the compiled loops read them
         self.pcx, self.pcy, self.pnx, self.pny, self.plen = np.moveaxis(table, -1, 0)
 
     def force(self, batch: Batch, x: FloatArray, y: FloatArray) -> tuple[FloatArray, FloatArray]:
+        if self.compiled:
+            from rdw_sim.methods import kernels
+
+            return kernels.messinger_force(  # type: ignore[no-any-return]
+                np.ascontiguousarray(x, dtype=np.float64),
+                np.ascontiguousarray(y, dtype=np.float64),
+                self.pieces, self.C, self.LAMBDA,
+            )  # fmt: skip
         dx = x[..., None] - self.pcx
         dy = y[..., None] - self.pcy
         d = np.maximum(np.hypot(dx, dy), 1e-6)
@@ -140,6 +149,17 @@ class MessingerAPF(ThomasAPF):
     def steer(self, batch: Batch, dt: float) -> tuple[FloatArray, FloatArray]:
         p = batch.params
         fx, fy = self.force(batch, batch.px, batch.py)
+        if self.compiled:
+            from rdw_sim.methods import kernels
+
+            r = self.rooms
+            steer = kernels.messinger_steer(
+                batch.px, batch.py, batch.ph, batch.turn_step, batch.walk_advance, fx, fy,
+                r.wall_rows, r.wall_valid, r.obstacle_edge_rows, r.obstacle_edge_valid,
+                r.obstacles.present, p.gain_r_min, p.gain_r_max, p.min_radius,
+                self.MAX_RATE, dt,
+            )  # fmt: skip
+            return steer, np.ones(batch.shape)
         steer_dir = steering_direction(signed_bearing(fx, fy, batch.ph))
         step = batch.walk_advance  # g_t = 1
         rate = np.degrees(step / dt / p.min_radius)  # h = 360 v / (2 pi R), deg/s

@@ -68,9 +68,23 @@ class SteeringMethod(Method):
         """Headings ``(len(trials), n)`` every user of those trials turns to: R2G."""
         x, y = batch.px[trials], batch.py[trials]
         fx, fy = self.force(batch, x, y)
+        if self.compiled:
+            from rdw_sim.methods import kernels
+
+            r = self.rooms
+            return kernels.r2g_headings(  # type: ignore[no-any-return]
+                x, y, batch.ph[trials], batch.due[trials], _rows_of(fx), _rows_of(fy),
+                r.wall_rows, r.wall_valid, r.obstacle_edge_rows, r.obstacle_edge_valid,
+                r.obstacles.present, batch.params.buffer,
+            )  # fmt: skip
         return r2g_headings(
             self.rooms, fx, fy, x, y, batch.ph[trials], batch.due[trials], batch.params.buffer
         )
+
+
+def _rows_of(values: FloatArray) -> FloatArray:
+    """A force component as the compiled loops take it: float64 ``(rows, n)``, C order."""
+    return np.ascontiguousarray(values, dtype=np.float64)
 
 
 class PlanningMethod(Method):

@@ -133,6 +133,8 @@ class OpenRdwRooms:
         self.wall_rows = self.walls.rows()[:, 0]  # (n, W, 7)
         self.wall_valid = np.ascontiguousarray(self.walls.valid[:, 0])
         self.obstacle_rows = self.obstacles.rows()  # (n, P, K, 7)
+        self.obstacle_edge_rows = self.obstacle_edges.rows()[:, 0]  # (n, P * K, 7)
+        self.obstacle_edge_valid = np.ascontiguousarray(self.obstacle_edges.valid[:, 0])
 
 
 _ROOMS: weakref.WeakKeyDictionary[SlotGeometry, OpenRdwRooms] = weakref.WeakKeyDictionary()

@@ -356,3 +356,127 @@ def apf_steer(
             out[t, j] = by_curvature if abs(by_curvature) > abs(by_rotation) else by_rotation
             gains[t, j] = g_t
     return out, gains
+
+
+@njit(inline="always")
+def _nearest_one(
+    px: float, py: float, walls: FloatArray, wall_valid: Any, edges: FloatArray,
+    edge_valid: Any, any_obstacle: bool,
+) -> tuple[float, float, float]:  # fmt: skip
+    # rdw_sim.methods.forces.nearest_obstacle_point for one point: np.argmin over the walls
+    # and then the obstacles' edges, invalid ones at infinity, the first of equals.
+    best, bx, by, bd = math.inf, 0.0, 0.0, 0.0
+    first = True
+    for e in range(walls.shape[0]):
+        g = walls[e]
+        rx, ry, d = _from_nearest(px, py, g[0], g[1], g[2], g[3], g[4])
+        key = d if wall_valid[e] else math.inf
+        if first or key < best:
+            best, bx, by, bd, first = key, rx, ry, d, False
+    if any_obstacle:
+        for e in range(edges.shape[0]):
+            g = edges[e]
+            rx, ry, d = _from_nearest(px, py, g[0], g[1], g[2], g[3], g[4])
+            key = d if edge_valid[e] else math.inf
+            if key < best:
+                best, bx, by, bd = key, rx, ry, d
+    return bx, by, bd
+
+
+@njit(nogil=True)
+def nearest_points(
+    x: FloatArray, y: FloatArray, walls: FloatArray, wall_valid: Any, edges: FloatArray,
+    edge_valid: Any, any_obstacle: bool,
+) -> tuple[FloatArray, FloatArray, FloatArray]:  # fmt: skip
+    """:func:`rdw_sim.methods.forces.nearest_obstacle_point` at points ``(rows, n)``;
+    ``edges`` ``(n, E, 7)`` are the obstacles' edges in one row per slot."""
+    rows, n = x.shape
+    out_x, out_y, out_d = np.empty((rows, n)), np.empty((rows, n)), np.empty((rows, n))
+    for t in range(rows):
+        for j in range(n):
+            out_x[t, j], out_y[t, j], out_d[t, j] = _nearest_one(
+                x[t, j], y[t, j], walls[j], wall_valid[j], edges[j], edge_valid[j],
+                any_obstacle,
+            )  # fmt: skip
+    return out_x, out_y, out_d
+
+
+@njit(nogil=True)
+def r2g_headings(
+    x: FloatArray, y: FloatArray, heading: FloatArray, triggered: Any, fx: FloatArray,
+    fy: FloatArray, walls: FloatArray, wall_valid: Any, edges: FloatArray, edge_valid: Any,
+    any_obstacle: bool, buffer: float,
+) -> FloatArray:  # fmt: skip
+    """:func:`rdw_sim.methods.forces.r2g_headings` at points ``(rows, n)``."""
+    rows, n = x.shape
+    out = np.empty((rows, n))
+    for t in range(rows):
+        for j in range(n):
+            rx, ry, d = _nearest_one(
+                x[t, j], y[t, j], walls[j], wall_valid[j], edges[j], edge_valid[j],
+                any_obstacle,
+            )  # fmt: skip
+            nx, ny = _normalised(rx, ry)
+            f_x, f_y = fx[t, j], fy[t, j]
+            flip = (triggered[t, j] or d <= buffer) and nx * f_x + ny * f_y <= 0
+            hx, hy = (nx, ny) if flip else (f_x, f_y)
+            out[t, j] = heading[t, j] if hx == 0 and hy == 0 else math.atan2(hy, hx)
+    return out
+
+
+@njit(nogil=True)
+def messinger_force(
+    x: FloatArray, y: FloatArray, pieces: FloatArray, c: float, lam: float
+) -> tuple[FloatArray, FloatArray]:
+    """:meth:`rdw_sim.methods.apf.MessingerAPF.force` at points ``(rows, n)``; ``pieces``
+    ``(n, M, 5)`` are each slot's padded ``cx, cy, nx, ny, length``."""
+    rows, n = x.shape
+    m = pieces.shape[1]
+    out_x, out_y = np.empty((rows, n)), np.empty((rows, n))
+    terms_x, terms_y = np.empty(m), np.empty(m)
+    for t in range(rows):
+        for j in range(n):
+            for i in range(m):
+                g = pieces[j, i]
+                dx, dy = x[t, j] - g[0], y[t, j] - g[1]
+                d = max(math.hypot(dx, dy), 1e-6)
+                mag = c * g[4] / d**lam if dx * g[2] + dy * g[3] > 0 else 0.0
+                terms_x[i], terms_y[i] = mag * dx / d, mag * dy / d
+            out_x[t, j], out_y[t, j] = _normalised(
+                _pairwise_sum(terms_x, m), _pairwise_sum(terms_y, m)
+            )
+    return out_x, out_y
+
+
+@njit(nogil=True)
+def messinger_steer(
+    px: FloatArray, py: FloatArray, ph: FloatArray, turn_step: FloatArray,
+    walk_advance: FloatArray, fx: FloatArray, fy: FloatArray, walls: FloatArray,
+    wall_valid: Any, edges: FloatArray, edge_valid: Any, any_obstacle: bool,
+    gain_r_min: float, gain_r_max: float, min_radius: float, max_rate: float, dt: float,
+) -> FloatArray:  # fmt: skip
+    """:meth:`rdw_sim.methods.apf.MessingerAPF.steer` by the force directions
+    ``(fx, fy)``: the physical rotation."""
+    rows, n = px.shape
+    out = np.empty((rows, n))
+    k_hi = 1.0 / min_radius
+    for t in range(rows):
+        for j in range(n):
+            h, turn, step = ph[t, j], turn_step[t, j], walk_advance[t, j]
+            steer_dir = 1.0 if _signed_bearing(fx[t, j], fy[t, j], h) > 0 else -1.0
+            rate = step / dt / min_radius * _DEGREES
+            _, _, m = _nearest_one(
+                px[t, j], py[t, j], walls[j], wall_valid[j], edges[j], edge_valid[j],
+                any_obstacle,
+            )  # fmt: skip
+            near = 1.0 - m / min_radius
+            if m < min_radius:
+                rate = (1.0 - near) * rate + near * max_rate
+            curvature = steer_dir * (rate * _RADIANS) * dt / max(0.001, step)
+            by_curvature = 0.0
+            if step / dt > WALKING_SPEED:
+                by_curvature = _clip(curvature, -k_hi, k_hi) * step
+            g_r = _clip(gain_r_min if turn * steer_dir > 0 else gain_r_max, gain_r_min, gain_r_max)
+            by_rotation = turn * (1.0 / g_r - 1.0) if abs(turn) / dt >= ROTATING_RATE else 0.0
+            out[t, j] = by_rotation if abs(by_rotation) > abs(by_curvature) else by_curvature
+    return out
