@@ -480,3 +480,94 @@ def messinger_steer(
             by_rotation = turn * (1.0 / g_r - 1.0) if abs(turn) / dt >= ROTATING_RATE else 0.0
             out[t, j] = by_rotation if abs(by_rotation) > abs(by_curvature) else by_curvature
     return out
+
+
+@njit(inline="always")
+def _minimum(a: float, b: float) -> float:
+    return a if (a <= b or a != a) else b  # np.minimum: a NaN wins
+
+
+@njit(inline="always")
+def _maximum(a: float, b: float) -> float:
+    return a if (a >= b or a != a) else b  # np.maximum: a NaN wins
+
+
+@njit(inline="always")
+def _finite_or_zero(v: float) -> float:
+    return 0.0 if v != v else v  # NaN made 0 (ZigZagRedirector.cs:176-181)
+
+
+@njit(nogil=True)
+def zigzag_steer(
+    px: FloatArray, py: FloatArray, ph: FloatArray, vx: FloatArray, vy: FloatArray,
+    vh: FloatArray, tx: FloatArray, ty: FloatArray, turn_step: FloatArray,
+    walk_advance: FloatArray, live: Any, phase: Any, real: FloatArray, to_first: Any,
+    goal_x: FloatArray, goal_y: FloatArray, prev_x: FloatArray, prev_y: FloatArray,
+    gain_t_min: float, gain_t_max: float, gain_r_min: float, gain_r_max: float,
+    min_radius: float, near_distance: float, dt: float,
+) -> tuple[FloatArray, FloatArray]:  # fmt: skip
+    """:meth:`rdw_sim.methods.steer_to.ZigZag.steer`, its memory (``to_first``, the goals
+    and previous waypoints) updated in place: the physical rotation and translation gain."""
+    rows, n = px.shape
+    out, gains = np.empty((rows, n)), np.empty((rows, n))
+    k_hi = 1.0 / min_radius
+    per_metre = 180.0 / math.pi / min_radius
+    one_degree = math.radians(1.0)
+    for t in range(rows):
+        for j in range(n):
+            moving = live[t] and phase[t, j] <= WALK
+            if moving and (tx[t, j] != goal_x[t, j] or ty[t, j] != goal_y[t, j]):
+                prev_x[t, j], prev_y[t, j] = goal_x[t, j], goal_y[t, j]
+                goal_x[t, j], goal_y[t, j] = tx[t, j], ty[t, j]
+                to_first[t, j] = not to_first[t, j]
+            which = 0 if to_first[t, j] else 1
+            rx, ry = real[which, j, 0], real[which, j, 1]
+            to_vx, to_vy = tx[t, j] - vx[t, j], ty[t, j] - vy[t, j]
+            to_rx, to_ry = rx - px[t, j], ry - py[t, j]
+            b_virtual = _signed_bearing(to_vx, to_vy, vh[t, j])
+            b_real = _signed_bearing(to_rx, to_ry, ph[t, j])
+            angle_to_real = -(b_real * _DEGREES)
+            angle_to_virtual = -(b_virtual * _DEGREES)
+            required = -(((b_virtual - b_real + _PI) % _TWO_PI - _PI) * _DEGREES)
+            dist_real = math.hypot(to_rx, to_ry)
+            min_translation = math.hypot(to_vx, to_vy) / gain_t_max
+            sign = 1.0 if required >= 0 else -1.0
+            by_rotation_deg = sign * _minimum(
+                abs(required), abs(angle_to_virtual * (gain_r_min - 1.0))
+            )
+            remaining = required - by_rotation_deg
+            by_curvature_deg = sign * _minimum(min_translation * per_metre, abs(2 * remaining))
+            rot = vh[t, j] - ph[t, j]
+            c, s = math.cos(rot), math.sin(rot)
+            wx = vx[t, j] + c * to_rx - s * to_ry
+            wy = vy[t, j] + s * to_rx + c * to_ry
+            required_translation = math.hypot(wx - tx[t, j], wy - ty[t, j])
+            near = dist_real < near_distance
+            g_c = 0.0 if near else by_curvature_deg / min_translation
+            g_r = 0.0
+            if not (near or abs(angle_to_real) < one_degree):
+                g_r = by_rotation_deg / abs(angle_to_virtual)
+            g_t = 0.0 if near else required_translation / dist_real
+            ex, ey = tx[t, j] - wx, ty[t, j] - wy
+            e = math.hypot(ex, ey)
+            cos_walk = 1.0
+            if walk_advance[t, j] > 0 and e > 0:
+                cos_walk = (math.cos(vh[t, j]) * ex + math.sin(vh[t, j]) * ey) / e
+            g_t = cos_walk * abs(g_t)
+            g_r = g_r * (1.0 if -(turn_step[t, j] * _DEGREES) >= 0 else -1.0)
+            g_t = _minimum(g_t, gain_t_max - 1) if g_t > 0 else _maximum(g_t, gain_t_min - 1)
+            g_r = _minimum(g_r, gain_r_max - 1) if g_r > 0 else _maximum(g_r, gain_r_min - 1)
+            if math.hypot(vx[t, j] - prev_x[t, j], vy[t, j] - prev_y[t, j]) < near_distance:
+                g_t = 0.0
+            g_t, g_r, g_c = _finite_or_zero(g_t), _finite_or_zero(g_r), _finite_or_zero(g_c)
+            gain = _clip(g_t + 1.0, gain_t_min, gain_t_max)
+            turn = turn_step[t, j]
+            g = _clip(g_r + 1.0, gain_r_min, gain_r_max)
+            by_rotation = turn * (1.0 / g - 1.0) if abs(turn) / dt >= ROTATING_RATE else 0.0
+            step = walk_advance[t, j] / gain
+            by_curvature = 0.0
+            if step / dt > WALKING_SPEED:
+                by_curvature = _clip(g_c * _RADIANS, -k_hi, k_hi) * step
+            out[t, j] = by_curvature if abs(by_curvature) > abs(by_rotation) else by_rotation
+            gains[t, j] = gain
+    return out, gains

@@ -229,6 +229,16 @@ class ZigZag(SteeringMethod):
 
     def steer(self, batch: Batch, dt: float) -> tuple[FloatArray, FloatArray]:
         p = batch.params
+        if self.compiled:
+            from rdw_sim.methods import kernels  # numba: imported on first use
+
+            b = batch
+            return kernels.zigzag_steer(  # type: ignore[no-any-return]
+                b.px, b.py, b.ph, b.vx, b.vy, b.vh, b.tx, b.ty, b.turn_step, b.walk_advance,
+                b.live, b.phase, self.real, self.to_first, self.goal_x, self.goal_y,
+                self.prev_x, self.prev_y, p.gain_t_min, p.gain_t_max, p.gain_r_min,
+                p.gain_r_max, p.min_radius, self.NEAR, dt,
+            )  # fmt: skip
         moving = is_moving(batch)
         reached = moving & ((batch.tx != self.goal_x) | (batch.ty != self.goal_y))
         self.prev_x = np.where(reached, self.goal_x, self.prev_x)
