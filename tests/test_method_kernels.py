@@ -20,7 +20,7 @@ from rdw_sim.walker import WALK
 from tests.spaces import disc, holed, irregular, l_shape, square
 
 P = ControllerParams()
-COMPILED = ["none", "s2c", "s2o", "zigzag", "thomas-apf", "messinger-apf"]
+COMPILED = ["none", "s2c", "s2o", "zigzag", "thomas-apf", "messinger-apf", "dapf"]
 ROOMS: list[Callable[[], PhysicalSpace]] = [square, l_shape, holed, irregular, disc]
 
 

@@ -227,6 +227,7 @@ class DAPF(ThomasAPF):
         self.corners = np.array([len(p) for p in verts], dtype=np.int64)
         self.users = np.arange(len(verts))
         self.columns = np.arange(math.floor(float(self.rooms.size[:, 1].max()) + 1e-9) + 1)
+        self.centre_y = np.ascontiguousarray(self.rooms.centre[:, 1])
 
     def wall_force(self, x: FloatArray, y: FloatArray) -> tuple[FloatArray, FloatArray]:
         """``F`` (:64-114) at points ``(..., n)``."""
@@ -280,6 +281,18 @@ class DAPF(ThomasAPF):
         )
 
     def force(self, batch: Batch, x: FloatArray, y: FloatArray) -> tuple[FloatArray, FloatArray]:
+        if self.compiled:
+            from rdw_sim.methods import kernels
+
+            r = self.rooms
+            return kernels.dapf_force(  # type: ignore[no-any-return]
+                np.ascontiguousarray(x, dtype=np.float64),
+                np.ascontiguousarray(y, dtype=np.float64),
+                r.wall_rows, r.wall_valid, r.walls.present, r.obstacle_edge_rows,
+                r.obstacle_edge_valid, r.obstacle_edges.present, self.corner_x,
+                self.corner_y, self.corners, self.centre_y, len(self.columns), self.B1,
+                self.B2, self.PULL_SHARE,
+            )  # fmt: skip
         fx, fy = self.wall_force(x, y)
         tx, ty, found = self.steering_target(x, y)
         ux, uy = normalised((tx - x) * found, (ty - y) * found)

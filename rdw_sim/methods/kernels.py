@@ -571,3 +571,67 @@ def zigzag_steer(
             out[t, j] = by_curvature if abs(by_curvature) > abs(by_rotation) else by_rotation
             gains[t, j] = gain
     return out, gains
+
+
+@njit(nogil=True)
+def dapf_force(
+    x: FloatArray, y: FloatArray, walls: FloatArray, wall_valid: Any, any_wall: bool,
+    edges: FloatArray, edge_valid: Any, any_obstacle: bool, corner_x: FloatArray,
+    corner_y: FloatArray, corners: IndexArray, centre_y: FloatArray, columns: int,
+    b1: float, b2: float, pull_share: float,
+) -> tuple[FloatArray, FloatArray]:  # fmt: skip
+    """:meth:`rdw_sim.methods.apf.DAPF.force` at points ``(rows, n)``: the wall force, the
+    steering target's pull, and their sum's direction."""
+    rows, n = x.shape
+    best, pair, up_b, down_b = widest_rectangles(corner_x, corner_y, corners, x, y)
+    out_x, out_y = np.empty((rows, n)), np.empty((rows, n))
+    w, m = walls.shape[1], edges.shape[1]
+    terms_x, terms_y = np.empty(max(w, m)), np.empty(max(w, m))
+    for t in range(rows):
+        for j in range(n):
+            px, py = x[t, j], y[t, j]
+            fx, fy = 0.0, 0.0  # np.zeros, then each kind of edge added (:64-114)
+            for rows_of, valid, count, sign, present in (
+                (walls[j], wall_valid[j], w, 1.0, any_wall),
+                (edges[j], edge_valid[j], m, -1.0, any_obstacle),
+            ):
+                if not present:
+                    continue
+                for e in range(count):
+                    g = rows_of[e]
+                    rx, ry, d = _from_nearest(px, py, g[0], g[1], g[2], g[3], g[4])
+                    inner = valid[e] and sign * (rx * g[5] + ry * g[6]) > 0
+                    inv = 1.0 / max(d * d, 1e-12) if inner else 0.0
+                    terms_x[e], terms_y[e] = rx * inv, ry * inv
+                fx = fx + _pairwise_sum(terms_x, count)
+                fy = fy + _pairwise_sum(terms_y, count)
+            # The steering target (:167-318).
+            x_lo, x_hi = corner_x[j, pair[t, j, 0]], corner_x[j, pair[t, j, 1]]
+            found = (
+                best[t, j] >= 0
+                and math.floor(x_hi - x_lo + 1e-9) >= 1
+                and math.floor(up_b[t, j] - down_b[t, j] + 1e-9) >= 1
+            )
+            ux, uy = 0.0, 0.0
+            if found:
+                cols = math.floor(up_b[t, j] - down_b[t, j] + 1e-9)
+                start_x, start_y = px + down_b[t, j], py + (x_lo - px)
+                top, jb = -math.inf, 0
+                for col in range(columns):
+                    score = -math.inf
+                    if col < cols:
+                        cx = start_x + 0.5 + col
+                        d1 = math.inf
+                        for e in range(w):
+                            g = walls[j, e]
+                            d1 = min(d1, _from_nearest(cx, centre_y[j], g[0], g[1], g[2],
+                                                       g[3], g[4])[2])  # fmt: skip
+                        score = b1 * d1 - b2 * math.hypot(0.5 + col, 0.5)
+                    if col == 0 or score > top:  # np.argmax: the first best
+                        top, jb = score, col
+                ux, uy = _normalised(start_x + 0.5 + jb - px, start_y + 0.5 - py)
+            else:
+                ux, uy = _normalised((px - px) * 0.0, (py - py) * 0.0)
+            pull = pull_share * math.hypot(fx, fy)
+            out_x[t, j], out_y[t, j] = _normalised(fx + ux * pull, fy + uy * pull)
+    return out_x, out_y
