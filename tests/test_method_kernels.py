@@ -20,7 +20,7 @@ from rdw_sim.walker import WALK
 from tests.spaces import disc, holed, irregular, l_shape, square
 
 P = ControllerParams()
-COMPILED = ["none", "s2c", "s2o", "zigzag", "thomas-apf", "messinger-apf", "dapf"]
+COMPILED = ["none", "s2c", "s2o", "zigzag", "thomas-apf", "messinger-apf", "dapf", "srl"]
 ROOMS: list[Callable[[], PhysicalSpace]] = [square, l_shape, holed, irregular, disc]
 
 

@@ -635,3 +635,27 @@ def dapf_force(
             pull = pull_share * math.hypot(fx, fy)
             out_x[t, j], out_y[t, j] = _normalised(fx + ux * pull, fy + uy * pull)
     return out_x, out_y
+
+
+@njit(nogil=True)
+def gains_steer(
+    turn_step: FloatArray, walk_advance: FloatArray, gains: FloatArray, gain_r_min: float,
+    gain_r_max: float, min_radius: float, dt: float,
+) -> tuple[FloatArray, FloatArray]:  # fmt: skip
+    """:meth:`rdw_sim.methods.srl.SRL.steer` by the held ``gains`` ``(rows, n, 3)``
+    (``g_t, g_r``, curvature): the physical rotation and the translation gain."""
+    rows, n = turn_step.shape
+    out, g_t = np.empty((rows, n)), np.empty((rows, n))
+    k_hi = 1.0 / min_radius
+    for t in range(rows):
+        for j in range(n):
+            turn = turn_step[t, j]
+            g_t[t, j] = gains[t, j, 0]
+            g = _clip(gains[t, j, 1], gain_r_min, gain_r_max)
+            by_rotation = turn * (1.0 / g - 1.0) if abs(turn) / dt >= ROTATING_RATE else 0.0
+            step = walk_advance[t, j] / gains[t, j, 0]
+            by_curvature = 0.0
+            if step / dt > WALKING_SPEED:
+                by_curvature = _clip(gains[t, j, 2], -k_hi, k_hi) * step
+            out[t, j] = by_curvature if abs(by_curvature) > abs(by_rotation) else by_rotation
+    return out, g_t

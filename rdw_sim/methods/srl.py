@@ -227,6 +227,14 @@ class SRL(SteeringMethod):
             obs = self.observations(batch)
             self.history[due] = obs[due].reshape(-1, HISTORY, 3)
             self.gains[due] = map_actions(self.decide(obs), batch.params)[due]
+        if self.compiled:
+            from rdw_sim.methods import kernels  # numba: imported on first use
+
+            p = batch.params
+            return kernels.gains_steer(  # type: ignore[no-any-return]
+                batch.turn_step, batch.walk_advance, self.gains, p.gain_r_min, p.gain_r_max,
+                p.min_radius, dt,
+            )  # fmt: skip
         g_t, g_r, g_c = self.gains[..., 0], self.gains[..., 1], self.gains[..., 2]
         step = batch.walk_advance / g_t
         # SetTranslationGain, SetRotationGain, SetCurvature in that order: the larger of
