@@ -17,10 +17,12 @@ import math
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
 from rdw_core.compiled import njit
 from rdw_core.params import FloatArray
-from rdw_sim.methods.base import IndexArray
+
+IndexArray = npt.NDArray[np.intp]
 
 
 @njit(nogil=True)
@@ -440,7 +442,7 @@ def messinger_force(
                 g = pieces[j, i]
                 dx, dy = x[t, j] - g[0], y[t, j] - g[1]
                 d = max(math.hypot(dx, dy), 1e-6)
-                mag = c * g[4] / d**lam if dx * g[2] + dy * g[3] > 0 else 0.0
+                mag = c * g[4] / math.pow(d, lam) if dx * g[2] + dy * g[3] > 0 else 0.0
                 terms_x[i], terms_y[i] = mag * dx / d, mag * dy / d
             out_x[t, j], out_y[t, j] = _normalised(
                 _pairwise_sum(terms_x, m), _pairwise_sum(terms_y, m)
