@@ -375,3 +375,49 @@ def test_a_process_back_on_its_data_dir_clears_its_earlier_lifes_placements(
     # Another process's rooms, and a dead process's that this store never held, stay.
     assert placed == {"rm_open": "node-new", "rm_other": "node-b", "rm_x": "node-dead"}
     assert logs == {"rm_old": "node-new", "rm_open": "node-new", "rm_x": "node-dead"}
+
+
+def test_the_placements_of_a_process_gone_for_good_move_to_interrupted(redis_url: str) -> None:
+    # A process killed and never started again cannot clear its placements. Once its entry
+    # has been gone forget_after seconds, a live process's heartbeat moves them out of the
+    # room hash into the interrupted one, which still answers for them.
+    from server.shell.cluster import INTERRUPTED, ROOMS, Cluster
+
+    now = [0.0]
+
+    async def go() -> list[object]:
+        cluster = Cluster(
+            redis_url, "node-a", "http://127.0.0.1:1", "ws://127.0.0.1:1",
+            lambda: (["rm_mine"], 1), forget_after=30.0, clock=lambda: now[0],
+        )  # fmt: skip
+        seen: list[object] = []
+        try:
+            r = cluster.redis
+            await r.hset(ROOMS, mapping={"rm_dead": "node-dead", "rm_b": "node-b"})
+            entry = {"node_id": "node-b", "http_url": "h", "ws_url": "w", "rooms": 1, "players": 0}
+            await r.set("fairwalk:node:node-b", json.dumps(entry), px=60_000)  # alive, by hand
+            await cluster.start()  # the first beat: node-dead's placement is fresh news
+            seen.append(await r.hgetall(ROOMS))
+            now[0] = 29.0
+            await asyncio.to_thread(cluster._beat)
+            seen.append(await r.hgetall(ROOMS))
+            now[0] = 31.0
+            await asyncio.to_thread(cluster._beat)
+            seen.append(await r.hgetall(ROOMS))
+            seen.append(await r.hgetall(INTERRUPTED))
+            seen.append(await cluster.owner("rm_dead"))
+            seen.append({x["room_id"]: x["state"] for x in await cluster.rooms()})
+            await cluster.forget_logs(["rm_dead"])  # retention forgets the interruption too
+            seen.append(await r.hgetall(INTERRUPTED))
+        finally:
+            await cluster.stop()
+        return seen
+
+    first, before, after, interrupted, owner, states, forgotten = asyncio.run(go())
+    placed = {"rm_mine": "node-a", "rm_b": "node-b"}
+    assert first == before == {**placed, "rm_dead": "node-dead"}
+    assert after == placed
+    assert interrupted == {"rm_dead": "node-dead"}
+    assert owner == ("node-dead", None)  # its process is gone: reported interrupted
+    assert states == {"rm_mine": "live", "rm_b": "live", "rm_dead": "interrupted"}
+    assert forgotten == {}

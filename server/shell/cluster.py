@@ -14,9 +14,16 @@ Event logs stay in the SQLite store of the process that held the room; the ``log
 says which process that is, for every room ever placed, so any process can send a request
 for a closed room's log there.
 
+A process gone for good (killed, its machine lost) cannot clear its own placements; a
+process started again takes a new node id. So once a placement's process has had no entry
+for ``forget_after`` seconds, any live process's heartbeat moves it from ``rooms`` to
+``interrupted``, which goes on answering for it: ``rooms`` keeps only rooms that may be open.
+
 Keys (prefix ``fairwalk:``): ``node:<id>`` a JSON entry with a TTL; ``rooms`` a hash of
-room id -> node id (rooms open now); ``logs`` a hash of room id -> node id (every room
-whose log a process keeps); ``space:<id>`` a stored space as JSON (its table in base64).
+room id -> node id (rooms open now, or whose process died moments ago); ``interrupted`` a
+hash of room id -> node id (rooms whose process died holding them); ``logs`` a hash of room
+id -> node id (every room whose log a process keeps); ``space:<id>`` a stored space as JSON
+(its table in base64).
 """
 
 from __future__ import annotations
@@ -27,6 +34,7 @@ import contextlib
 import json
 import logging
 import threading
+import time
 from collections import Counter
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, replace
@@ -36,6 +44,7 @@ log = logging.getLogger("fairwalk.cluster")
 
 PREFIX = "fairwalk:"
 ROOMS = PREFIX + "rooms"
+INTERRUPTED = PREFIX + "interrupted"
 LOGS = PREFIX + "logs"
 
 
@@ -75,6 +84,8 @@ class Cluster:
         logs: Callable[[], list[str]] | None = None,
         heartbeat: float = 1.0,
         ttl: float = 3.0,
+        forget_after: float = 30.0,
+        clock: Callable[[], float] = time.monotonic,
     ) -> None:
         import redis
         import redis.asyncio
@@ -96,6 +107,9 @@ class Cluster:
         self.logs = logs
         self.heartbeat = heartbeat
         self.ttl = ttl
+        self.forget_after = forget_after
+        self._clock = clock
+        self._dead_since: dict[str, float] = {}  # node id -> when first seen without entry
         self._stopping = threading.Event()
         self._beating: threading.Thread | None = None
         self._republish = False
@@ -164,7 +178,25 @@ class Cluster:
             items = [x for k in missing for x in (k, self.node_id)]
             r.hset(ROOMS, items=items)
             r.hset(LOGS, items=items)
+            r.hdel(INTERRUPTED, *missing)  # back after a stall longer than forget_after
+        self._settle_dead(r, {k: n for k, n in placed.items() if k not in set(gone)})
         self._republish = False  # all of it went through: a beat that failed midway retries
+
+    def _settle_dead(self, r: Any, placed: dict[str, str]) -> None:
+        """Move the placements of processes gone ``forget_after`` seconds to INTERRUPTED."""
+        owners = sorted({n for n in placed.values() if n != self.node_id})
+        pipe = r.pipeline(transaction=False)
+        for n in owners:  # EXISTS of several keys only counts them: one each
+            pipe.exists(self._key(n))
+        alive = [bool(v) for v in pipe.execute()] if owners else []
+        now = self._clock()
+        dead = [n for n, up in zip(owners, alive, strict=True) if not up]
+        self._dead_since = {n: self._dead_since.get(n, now) for n in dead}
+        gone = {n for n in dead if now - self._dead_since[n] >= self.forget_after}
+        settled = [k for k, n in placed.items() if n in gone]
+        if settled:
+            r.hset(INTERRUPTED, items=[x for k in settled for x in (k, placed[k])])
+            r.hdel(ROOMS, *settled)
 
     def _beat_loop(self) -> None:
         while not self._stopping.wait(self.heartbeat):
@@ -225,14 +257,18 @@ class Cluster:
             log.warning("cluster: room %s not forgotten yet: %s", room_id, exc)
 
     async def forget_logs(self, room_ids: list[str]) -> None:
-        """Drop the record of where these rooms' logs are (deleted by retention)."""
+        """Drop the record of where these rooms' logs are (deleted by retention), and of
+        their interruption."""
         for i in range(0, len(room_ids), 1000):  # bounded commands
             await self.redis.hdel(LOGS, *room_ids[i : i + 1000])
+            await self.redis.hdel(INTERRUPTED, *room_ids[i : i + 1000])
 
     async def owner(self, room_id: str, *, of_log: bool = False) -> tuple[str | None, Node | None]:
         """The id of the process a room was placed on, and its entry if it is alive; with
         ``of_log``, of the process that keeps its log (the room may be closed)."""
         node_id = await self.redis.hget(ROOMS, room_id)
+        if node_id is None:
+            node_id = await self.redis.hget(INTERRUPTED, room_id)
         if of_log:  # the log's record, else (placed before logs were recorded) the room's
             node_id = await self.redis.hget(LOGS, room_id) or node_id
         if node_id is None:
@@ -241,8 +277,9 @@ class Cluster:
         return str(node_id), Node(**json.loads(value)) if value is not None else None
 
     async def rooms(self) -> list[dict[str, Any]]:
-        """Every placed room: its process and whether that process is alive."""
-        placed = await self.redis.hgetall(ROOMS)
+        """Every placed room, and every room whose process died holding it: its process and
+        whether that process is alive."""
+        placed = {**await self.redis.hgetall(INTERRUPTED), **await self.redis.hgetall(ROOMS)}
         live = {n.node_id for n in await self.nodes()}
         return [
             {"room_id": r, "node_id": n, "state": "live" if n in live else "interrupted"}
