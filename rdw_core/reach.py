@@ -27,6 +27,8 @@ from rdw_core.space import PhysicalSpace
 
 BoolArray = npt.NDArray[np.bool_]
 
+ITERATIONS = 12  # Newton steps of the half-angle solve
+
 
 @dataclass(frozen=True)
 class Reach:
@@ -43,7 +45,25 @@ class Reach:
 
 
 def solve_half_angle(ratio: FloatArray, upper: FloatArray | float) -> FloatArray:
-    """Solve ``sin(x) / x = ratio`` for ``x`` in ``(0, upper]``, vectorised.
+    """Solve ``sin(x) / x = ratio`` for ``x`` in ``(0, upper]``, elementwise.
+
+    ``sin(x) / x`` falls monotonically on ``(0, pi]`` (``upper`` must be at most ``pi``), so
+    Newton's method from the series guess ``sqrt(6 (1 - ratio))``, kept inside a shrinking
+    bracket, converges in a handful of steps; bisection takes over where Newton would leave
+    the bracket.
+    """
+    ratio = np.asarray(ratio, dtype=np.float64)
+    hi = np.broadcast_to(np.asarray(upper, dtype=np.float64), ratio.shape)
+    # Imported here, not at the top: numba costs half a second to import.
+    from rdw_core.reach_kernel import half_angles
+
+    flat = half_angles(np.ascontiguousarray(ratio).ravel(), np.ascontiguousarray(hi).ravel())
+    return np.asarray(flat.reshape(ratio.shape))
+
+
+def solve_half_angle_reference(ratio: FloatArray, upper: FloatArray | float) -> FloatArray:
+    """:func:`solve_half_angle` in numpy, over whole arrays: the reference the compiled
+    loop (:mod:`rdw_core.reach_kernel`) is tested against.
 
     ``sin(x) / x`` falls monotonically on ``(0, pi]`` (``upper`` must be at most ``pi``), so
     Newton's method from the series guess ``sqrt(6 (1 - ratio))``, kept inside a shrinking
@@ -54,7 +74,7 @@ def solve_half_angle(ratio: FloatArray, upper: FloatArray | float) -> FloatArray
     lo = np.zeros_like(ratio)
     hi = np.broadcast_to(np.asarray(upper, dtype=np.float64), ratio.shape).copy()
     x = np.clip(np.sqrt(6.0 * np.clip(1.0 - ratio, 0.0, None)), 1e-9, hi)
-    for _ in range(12):
+    for _ in range(ITERATIONS):
         sx, cx = libm.sin(x), libm.cos(x)
         f = sx / x - ratio
         lo = np.where(f > 0, x, lo)  # sinc(x) still above ratio: the root lies further out
@@ -111,8 +131,45 @@ def reachable_many(
     """:func:`reachable` for ``G`` users at once: ``origins`` ``(G, 2)``, ``durations`` and
     ``speeds`` ``(G,)``, ``points`` ``(G, M, 2)``; the result's arrays are ``(G, M)``.
 
-    With a :class:`ClearanceStack`, user ``g`` lives in the stack's space ``g``.
+    With a :class:`ClearanceStack`, user ``g`` lives in the stack's space ``g``. The exact
+    solver runs compiled (:mod:`rdw_core.reach_kernel`), the paper's discrete one in numpy.
     """
+    if params.reach_solver != "exact":
+        return reachable_many_reference(clearance, origins, durations, speeds, params, points)
+    g = points.shape[0]
+    origins = np.ascontiguousarray(origins, dtype=np.float64).reshape(g, 2)
+    if isinstance(clearance, ClearanceStack):
+        group = np.arange(g, dtype=np.intp)
+    else:
+        group = np.zeros(g, dtype=np.intp)
+    inside = np.asarray(clearance.inside(origins[:, 0:1], origins[:, 1:2])).reshape(g)
+    geo = clearance.packed
+    from rdw_core.reach_kernel import reach_points  # numba: imported on first use
+
+    ok, heading, curvature, gain = reach_points(
+        origins,
+        np.ascontiguousarray(durations, dtype=np.float64).reshape(g),
+        np.ascontiguousarray(speeds, dtype=np.float64).reshape(g),
+        np.ascontiguousarray(points, dtype=np.float64),
+        np.ascontiguousarray(inside, dtype=np.bool_), group,
+        params.gain_t_min, params.gain_t_max, params.min_radius,
+        geo.edge_ax, geo.edge_ay, geo.edge_dx, geo.edge_dy, geo.edge_nx, geo.edge_ny,
+        geo.edge_len2, geo.edge_count, geo.reflex_x, geo.reflex_y, geo.reflex_count,
+        clearance.buffer,
+    )  # fmt: skip
+    return Reach(ok, heading, curvature, gain)
+
+
+def reachable_many_reference(
+    clearance: Clearance | ClearanceStack,
+    origins: FloatArray,
+    durations: FloatArray,
+    speeds: FloatArray,
+    params: ControllerParams,
+    points: FloatArray,
+) -> Reach:
+    """:func:`reachable_many` in numpy, over whole arrays: the reference the compiled loop
+    is tested against, and the discrete solver's path."""
     g, m = points.shape[0], points.shape[1]
     t = np.asarray(durations, dtype=np.float64).reshape(g, 1)
     v = np.asarray(speeds, dtype=np.float64).reshape(g, 1)
@@ -133,7 +190,7 @@ def reachable_many(
 
     with np.errstate(divide="ignore", invalid="ignore"):
         if params.reach_solver == "exact":
-            half = solve_half_angle(np.where(arc, s / s_near, 1.0), x_max)
+            half = solve_half_angle_reference(np.where(arc, s / s_near, 1.0), x_max)
         else:
             half = _discrete_half_angle(s, s_near, params)
         curv = np.where(arc, 2.0 * half / s_near, 0.0)  # 1/R' with R' = S_near / (2x)

@@ -7,12 +7,20 @@ import math
 import numpy as np
 import pytest
 
+from rdw_core import reach, reach_kernel
+from rdw_core.boundary import stack_clearances
 from rdw_core.params import ControllerParams
-from rdw_core.reach import reachable, solve_half_angle
+from rdw_core.reach import (
+    reachable,
+    reachable_many,
+    reachable_many_reference,
+    solve_half_angle,
+    solve_half_angle_reference,
+)
 from rdw_core.skeleton import skeleton_positions
 from rdw_core.space import PhysicalSpace
 from tests.reference import path_points
-from tests.spaces import holed, irregular, square
+from tests.spaces import disc, holed, irregular, l_shape, square
 
 P = ControllerParams()
 
@@ -101,6 +109,65 @@ def test_exact_radius_solves_the_transcendental_equation() -> None:
     x_true = rng.uniform(0.001, 1.0, 2000) * upper
     x = solve_half_angle(np.sin(x_true) / x_true, upper)
     np.testing.assert_allclose(np.sin(x) / x, np.sin(x_true) / x_true, atol=1e-13)
+
+
+def test_the_compiled_solve_is_the_numpy_solve_bit_for_bit() -> None:
+    assert reach_kernel.ITERATIONS == reach.ITERATIONS
+    rng = np.random.default_rng(4)
+    upper = rng.uniform(0.0, math.pi, (40, 60))
+    upper[0] = math.pi
+    upper[1] = 1e-12  # below the starting floor of 1e-9
+    ratio = np.sin(rng.uniform(0, 1, upper.shape) * upper) / (
+        rng.uniform(0, 1, upper.shape) * upper
+    )
+    ratio[2] = 1.0  # the non-arc filler the reach test passes
+    ratio[3] = rng.uniform(-0.5, 1.5, 60)  # outside what sinc reaches
+    ratio[4, :5] = [np.nan, np.inf, -np.inf, 0.0, -0.0]
+    cases: list[tuple[np.ndarray, np.ndarray | float]] = [
+        (ratio, upper), (ratio, 0.7), (ratio[:, :1], upper[:, :1]),
+    ]  # fmt: skip
+    for r, hi in cases:
+        with np.errstate(all="ignore"):
+            want = solve_half_angle_reference(r, hi)
+        np.testing.assert_array_equal(solve_half_angle(r, hi), want, strict=True)
+
+
+@pytest.mark.parametrize("stacked", [False, True])
+def test_the_compiled_reach_is_the_numpy_reach_bit_for_bit(stacked: bool) -> None:
+    rng = np.random.default_rng(9)
+    spaces = [square(), holed(), irregular(), l_shape(), disc()]
+    seen = np.zeros(2, dtype=bool)
+    for space in spaces:
+        g, m = len(spaces), 80
+        origins = np.c_[rng.uniform(-0.5, 10.5, g), rng.uniform(-0.5, 10.5, g)]
+        origins[0] = (2.5, 2.5)
+        durations = rng.uniform(0.2, 6.0, g)
+        durations[1] = np.inf  # no budget to plan with: nothing reachable
+        speeds = rng.uniform(0.5, 1.5, g)
+        speeds[2] = 0.0
+        # Points all around each origin, at the displacements that matter (arcs and
+        # straight walks) and beyond them.
+        r = rng.uniform(0, 8, (g, m))
+        s_near = np.nan_to_num(speeds * durations / P.gain_t_max, posinf=1.0)
+        r[:, 1:40] = s_near[:, None] * rng.uniform(0.9, 1.0, (g, 39))  # arcs
+        a = rng.uniform(-math.pi, math.pi, (g, m))
+        points = np.stack([origins[:, 0:1] + r * np.cos(a), origins[:, 1:2] + r * np.sin(a)], -1)
+        points[:, 0] = origins  # at the origin itself
+        clearance = (
+            stack_clearances(tuple(s.clearance(P.buffer) for s in spaces))
+            if stacked
+            else space.clearance(P.buffer)
+        )
+        args = (clearance, origins, durations, speeds, P, points)
+        fast, slow = reachable_many(*args), reachable_many_reference(*args)
+        for a_, b_ in zip(
+            (fast.reachable, fast.heading, fast.curvature, fast.gain),
+            (slow.reachable, slow.heading, slow.curvature, slow.gain),
+            strict=True,
+        ):
+            np.testing.assert_array_equal(a_, b_, strict=True)
+        seen |= [fast.reachable.any(), (fast.reachable & (fast.curvature != 0)).any()]
+    assert seen.all()  # reachable points, arcs among them
 
 
 def test_discrete_search_is_the_papers_approximation() -> None:
