@@ -18,7 +18,8 @@ unexport PYTHONDONTWRITEBYTECODE
 
 # numba compiles the contact kernel into its cache once, here, rather than in every process
 # that first needs it at the same time (the suite starts dozens).
-COMPILE_KERNEL := $(BIN)/python -c "from rdw_core.contact_kernel import compile_now; compile_now()"
+COMPILE_KERNEL := $(BIN)/python -c "from rdw_core import contact_kernel, reach_kernel; \
+	contact_kernel.compile_now(); reach_kernel.compile_now()"
 # And the simulator's step, which only the checks and experiments run.
 COMPILE_STEP := $(BIN)/python -c "from rdw_sim.engine import compile_now; compile_now()"
 

@@ -164,3 +164,18 @@ def reach_points(
                     curvature[g, m] = k if side == 0 else -k
                     gain[g, m] = gain_t_max
     return ok, heading, curvature, gain
+
+
+def compile_now() -> None:
+    """Compile (or load from the cache) both loops for the types the controller gives them,
+    before the first real query: a service's decision workers call this at start (as they
+    do :func:`rdw_core.contact_kernel.compile_now`), so no player's reset waits for it."""
+    one, pair = np.zeros(1), np.zeros((1, 2))
+    geo = np.zeros((1, 1))
+    count = np.ones(1, dtype=np.intp)
+    reach_points(
+        pair, one + 1.0, one + 1.0, np.zeros((1, 1, 2)), np.ones(1, dtype=np.bool_),
+        np.zeros(1, dtype=np.intp), 0.86, 1.26, 7.5,
+        geo, geo, geo + 1.0, geo, geo, geo + 1.0, geo + 1.0, count, geo, geo, count, 0.1,
+    )  # fmt: skip
+    half_angles(one + 0.5, one + 1.0)
