@@ -80,8 +80,12 @@ def contact_distance(
         clearance.buffer,
     )  # fmt: skip
     # One inside test per position, not per (position, heading, curvature); ``|``
-    # broadcasts it over the rest.
-    inside = clearance.inside(x, y)
+    # broadcasts it over the rest. One position in one room (a segment start, a turn) is
+    # tested in plain Python: shapely's cost per call was a tenth of such a query's.
+    if x.ndim == 0 and y.ndim == 0 and isinstance(clearance, Clearance):
+        inside = np.bool_(clearance.inside_one(float(x), float(y)))
+    else:
+        inside = clearance.inside(x, y)
     return np.asarray(np.where(due.reshape(shape) | ~inside, 0.0, out.reshape(shape)))
 
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 import hashlib
 import struct
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -75,11 +76,13 @@ class SkeletonTable:
     def headings(self) -> FloatArray:
         return self.params.headings
 
-    @property
+    # Each computed once per table (a frozen dataclass still lets cached_property write its
+    # instance dict): the controller reads them at every common reset.
+    @cached_property
     def escapability(self) -> FloatArray:
         return np.asarray(self.t_max.max(axis=1)) if len(self.t_max) else np.empty(0)
 
-    @property
+    @cached_property
     def safety(self) -> FloatArray:
         if not len(self.t_max):
             return np.empty(0)
@@ -87,7 +90,7 @@ class SkeletonTable:
             inv = 1.0 / self.t_max
         return np.asarray(self.t_max.shape[1] / inv.sum(axis=1))
 
-    @property
+    @cached_property
     def best_heading(self) -> FloatArray:
         if not len(self.t_max):
             return np.empty(0)

@@ -157,3 +157,21 @@ def test_the_kernel_compiles_in_the_path_models_own_tolerances() -> None:
 
     assert contact_kernel.AT_START == tolerances.AT_START
     assert contact_kernel.TINY_CURVATURE == tolerances.TINY_CURVATURE
+
+
+@pytest.mark.parametrize("make", [square, l_shape, holed, irregular])
+def test_a_single_pose_is_tested_inside_as_an_array_of_them_is(
+    make: Callable[[], PhysicalSpace],
+) -> None:
+    # One position takes the plain-Python inside test; arrays take shapely's.
+    space = make()
+    cl = space.clearance(P.buffer)
+    rng = np.random.default_rng(3)
+    poses = poses_near_walls(space, 200, rng)
+    corners = np.c_[cl.edge_a, np.zeros(len(cl.edge_a))]  # on the boundary exactly
+    for x, y, h in np.concatenate([poses, corners]):
+        one = contact_distance(cl, float(x), float(y), float(h), P.curvatures)
+        many = contact_distance(cl, np.array([x]), np.array([y]), np.array([h]), P.curvatures)
+        np.testing.assert_array_equal(one, many[0] if many.ndim > 1 else many, strict=False)
+    outside = contact_distance(cl, -50.0, -50.0, 0.0, P.curvatures)
+    assert (outside == 0).all()
