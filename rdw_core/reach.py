@@ -144,18 +144,25 @@ def reachable_many(
         group = np.zeros(g, dtype=np.intp)
     inside = np.asarray(clearance.inside(origins[:, 0:1], origins[:, 1:2])).reshape(g)
     geo = clearance.packed
-    from rdw_core.reach_kernel import reach_points  # numba: imported on first use
+    # numba: imported on first use
+    from rdw_core.contact_kernel import contact_lengths
+    from rdw_core.reach_kernel import reach_candidates, reach_results
 
-    ok, heading, curvature, gain = reach_points(
+    kind, s, chord, half, s_near, gain_vt, px, py, ph, pk, pg = reach_candidates(
         origins,
         np.ascontiguousarray(durations, dtype=np.float64).reshape(g),
         np.ascontiguousarray(speeds, dtype=np.float64).reshape(g),
         np.ascontiguousarray(points, dtype=np.float64),
-        np.ascontiguousarray(inside, dtype=np.bool_), group,
-        params.gain_t_min, params.gain_t_max, params.min_radius,
-        geo.edge_ax, geo.edge_ay, geo.edge_dx, geo.edge_dy, geo.edge_nx, geo.edge_ny,
-        geo.edge_len2, geo.edge_count, geo.reflex_x, geo.reflex_y, geo.reflex_count,
-        clearance.buffer,
+        group, params.gain_t_min, params.gain_t_max, params.min_radius,
+    )  # fmt: skip
+    hit, due = contact_lengths(
+        px, py, ph, pk, pg, geo.edge_ax, geo.edge_ay, geo.edge_dx, geo.edge_dy, geo.edge_nx,
+        geo.edge_ny, geo.edge_len2, geo.edge_count, geo.reflex_x, geo.reflex_y,
+        geo.reflex_count, clearance.buffer,
+    )  # fmt: skip
+    ok, heading, curvature, gain = reach_results(
+        kind, s, chord, half, s_near, gain_vt, hit, due,
+        np.ascontiguousarray(inside, dtype=np.bool_), params.gain_t_max,
     )  # fmt: skip
     return Reach(ok, heading, curvature, gain)
 

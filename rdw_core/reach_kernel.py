@@ -18,7 +18,6 @@ from typing import Any
 import numpy as np
 
 from rdw_core.compiled import njit
-from rdw_core.contact_kernel import contact_lengths
 from rdw_core.params import FloatArray
 
 ITERATIONS = 12  # rdw_core.reach's (a test holds the two equal)
@@ -71,22 +70,26 @@ def _sinc(z: float) -> float:
 
 
 @njit(nogil=True)
-def reach_points(
+def reach_candidates(
     origins: FloatArray, durations: FloatArray, speeds: FloatArray, points: FloatArray,
-    inside: Any, group: Any, gain_t_min: float, gain_t_max: float, min_radius: float,
-    edge_ax: FloatArray, edge_ay: FloatArray, edge_dx: FloatArray, edge_dy: FloatArray,
-    edge_nx: FloatArray, edge_ny: FloatArray, edge_len2: FloatArray, edge_count: Any,
-    reflex_x: FloatArray, reflex_y: FloatArray, reflex_count: Any, buffer: float,
-) -> tuple[Any, FloatArray, FloatArray, FloatArray]:  # fmt: skip
-    """:func:`rdw_core.reach.reachable_many_reference` with the exact solver, per point:
-    ``origins`` ``(G, 2)``, ``durations``, ``speeds`` and the origins' ``inside`` test
-    ``(G,)``, ``points`` ``(G, M, 2)``; user ``g`` in room ``group[g]`` of the packed
-    geometry. Gives reachable, heading (in ``[0, 2 pi)``), curvature and gain ``(G, M)``."""
+    group: Any, gain_t_min: float, gain_t_max: float, min_radius: float,
+) -> tuple[Any, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray,
+           FloatArray, FloatArray, FloatArray, Any]:  # fmt: skip
+    """The first half of :func:`rdw_core.reach.reachable_many_reference` with the exact
+    solver, per point: ``origins`` ``(G, 2)``, ``durations`` and ``speeds`` ``(G,)``,
+    ``points`` ``(G, M, 2)``, user ``g`` in room ``group[g]``. Gives each point's kind (0
+    out of reach, 1 a straight walk, 2 an arc), displacement, chord direction and half
+    angle, each user's ``S_near`` and ``v T``, and the candidate paths to trace (straight,
+    then the arc on the left and on the right), as the contact kernel takes them.
+
+    The tracing is the caller's (:func:`rdw_core.contact_kernel.contact_lengths`), not
+    called from here: numba keys a cached loop on its own file alone, so a loop calling
+    into another file's would keep that one's old code after an edit there."""
     g_n, m_n = points.shape[0], points.shape[1]
     s = np.empty((g_n, m_n))
     chord = np.empty((g_n, m_n))
     half = np.zeros((g_n, m_n))
-    kind = np.zeros((g_n, m_n), dtype=np.int8)  # 1 straight, 2 arc
+    kind = np.zeros((g_n, m_n), dtype=np.int8)
     s_near = np.empty(g_n)
     gain_vt = np.empty(g_n)
     paths = 0
@@ -113,8 +116,6 @@ def reach_points(
                 kind[g, m] = 2
                 paths += 2
                 half[g, m] = _half_angle(d / near, x_max)
-    # Every candidate path traced in one call of the contact kernel: straight, then the
-    # arc on the left and on the right.
     px, py, ph, pk = np.empty(paths), np.empty(paths), np.empty(paths), np.empty(paths)
     pg = np.empty(paths, dtype=np.intp)
     i = 0
@@ -131,10 +132,19 @@ def reach_points(
                     ph[i] = chord[g, m] - half[g, m] if side == 0 else chord[g, m] + half[g, m]
                     pk[i] = k if side == 0 else -k
                 i += 1
-    hit, due = contact_lengths(
-        px, py, ph, pk, pg, edge_ax, edge_ay, edge_dx, edge_dy, edge_nx, edge_ny, edge_len2,
-        edge_count, reflex_x, reflex_y, reflex_count, buffer,
-    )  # fmt: skip
+    return kind, s, chord, half, s_near, gain_vt, px, py, ph, pk, pg
+
+
+@njit(nogil=True)
+def reach_results(
+    kind: Any, s: FloatArray, chord: FloatArray, half: FloatArray, s_near: FloatArray,
+    gain_vt: FloatArray, hit: FloatArray, due: Any, inside: Any, gain_t_max: float,
+) -> tuple[Any, FloatArray, FloatArray, FloatArray]:  # fmt: skip
+    """The second half: with each candidate's traced ``hit`` length and ``due`` flag (in
+    :func:`reach_candidates`' order) and the origins' ``inside`` test, the first of
+    straight, left and right arc that stays clear. Gives reachable, heading (in ``[0, 2
+    pi)``), curvature and gain ``(G, M)``."""
+    g_n, m_n = s.shape
     ok = np.zeros((g_n, m_n), dtype=np.bool_)
     heading = np.full((g_n, m_n), np.nan)
     curvature = np.full((g_n, m_n), np.nan)
@@ -171,11 +181,12 @@ def compile_now() -> None:
     before the first real query: a service's decision workers call this at start (as they
     do :func:`rdw_core.contact_kernel.compile_now`), so no player's reset waits for it."""
     one, pair = np.zeros(1), np.zeros((1, 2))
-    geo = np.zeros((1, 1))
-    count = np.ones(1, dtype=np.intp)
-    reach_points(
-        pair, one + 1.0, one + 1.0, np.zeros((1, 1, 2)), np.ones(1, dtype=np.bool_),
-        np.zeros(1, dtype=np.intp), 0.86, 1.26, 7.5,
-        geo, geo, geo + 1.0, geo, geo, geo + 1.0, geo + 1.0, count, geo, geo, count, 0.1,
+    kind, s, chord, half, s_near, gain_vt, *_ = reach_candidates(
+        pair, one + 1.0, one + 1.0, np.zeros((1, 1, 2)), np.zeros(1, dtype=np.intp),
+        0.86, 1.26, 7.5,
+    )  # fmt: skip
+    reach_results(
+        kind, s, chord, half, s_near, gain_vt, np.zeros(0), np.zeros(0, dtype=np.bool_),
+        np.ones(1, dtype=np.bool_), 1.26,
     )  # fmt: skip
     half_angles(one + 0.5, one + 1.0)

@@ -54,6 +54,9 @@ def _wrap(angle: float) -> float:
 
 @njit(inline="always")
 def _clip(value: float, lo: float, hi: float) -> float:
+    # Each compiled module keeps its own small helpers, as its own constants: numba keys a
+    # cached loop on the loop's file alone, so a helper imported from elsewhere and edited
+    # there would leave the cached loop on its old code.
     # np.minimum(np.maximum(value, lo), hi), as rdw_sim.walker.clip writes it.
     v = value if value >= lo else lo
     return v if v <= hi else hi
