@@ -2,8 +2,9 @@
 
 Pure, beside :mod:`rdw_core` rather than inside it: it imports the core, never the other
 way round. Every trial of one (configuration, method) pair runs in lockstep as arrays of
-shape ``(trials, users)``, so a step costs a few dozen numpy calls however many trials
-there are.
+shape ``(trials, users)``; a step is a few compiled loops over all of them
+(:mod:`rdw_sim.step_kernel`, :mod:`rdw_sim.methods.kernels`), each tested against the numpy
+it replaces, which stays beside it as the readable form.
 """
 
 from rdw_sim.batch import Batch, SimConfig
