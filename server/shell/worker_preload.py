@@ -2,7 +2,8 @@
 
 The tasks' module, and the contact and reach kernels and rdw_core.libm's ufuncs compiled
 (or loaded from numba's cache) once here: every worker inherits them, so none pays for
-them again and no first decision waits for the compiler. The service's own process never loads numba.
+them again and no first decision waits for the compiler. The service's own process never
+loads numba.
 """
 
 import logging
