@@ -26,12 +26,12 @@ _TWO_PI = 2.0 * math.pi
 
 @njit(inline="always")
 def _maximum(a: float, b: float) -> float:
-    return a if (a >= b or a != a) else b  # np.maximum: a NaN wins
+    return a if (a > b or a != a) else b  # np.maximum: a NaN wins, a tie (+0, -0) gives b
 
 
 @njit(inline="always")
 def _minimum(a: float, b: float) -> float:
-    return a if (a <= b or a != a) else b  # np.minimum: a NaN wins
+    return a if (a < b or a != a) else b  # np.minimum: a NaN wins, a tie (+0, -0) gives b
 
 
 @njit(nogil=True)

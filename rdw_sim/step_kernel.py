@@ -53,13 +53,21 @@ def _wrap(angle: float) -> float:
 
 
 @njit(inline="always")
+def _minimum(a: float, b: float) -> float:
+    return a if (a < b or a != a) else b  # np.minimum: a NaN wins, a tie (+0, -0) gives b
+
+
+@njit(inline="always")
+def _maximum(a: float, b: float) -> float:
+    return a if (a > b or a != a) else b  # np.maximum: a NaN wins, a tie (+0, -0) gives b
+
+
+@njit(inline="always")
 def _clip(value: float, lo: float, hi: float) -> float:
     # Each compiled module keeps its own small helpers, as its own constants: numba keys a
     # cached loop on the loop's file alone, so a helper imported from elsewhere and edited
-    # there would leave the cached loop on its old code.
-    # np.minimum(np.maximum(value, lo), hi), as rdw_sim.walker.clip writes it.
-    v = value if value >= lo else lo
-    return v if v <= hi else hi
+    # there would leave the cached loop on its old code. rdw_sim.walker.clip: a NaN stays.
+    return float(_minimum(_maximum(value, lo), hi))
 
 
 @njit(nogil=True)
@@ -104,7 +112,7 @@ def plan(
             else:
                 to_go = math.hypot(dx, dy)
                 step = speed[j] * dt
-                a = step if step <= to_go else to_go
+                a = _minimum(step, to_go)
                 adv[t, j] = a
                 if to_go - a <= WAYPOINT_REACHED:
                     reached[t, j] = True
@@ -358,7 +366,7 @@ def _due_one(
     for i in range(rule_count):
         vx, vy = rules[i, 0] - x, rules[i, 1] - y
         r = math.sqrt(vx * vx + vy * vy)
-        if r <= b and (vx * hx + vy * hy) / max(r, 1e-12) > COS_VERTEX_RULE:
+        if r <= b and (vx * hx + vy * hy) / _maximum(r, 1e-12) > COS_VERTEX_RULE:
             return DUE
     # Inside: even-odd crossings of a ray toward +x, as Clearance.inside_one counts them.
     crossings = False

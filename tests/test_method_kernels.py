@@ -28,6 +28,16 @@ def test_the_constants_are_the_references() -> None:
     assert kernels.WALKING_SPEED == forces.WALKING_SPEED
     assert kernels.ROTATING_RATE == forces.ROTATING_RATE
     assert kernels.WALK == WALK
+    assert kernels._TINY == forces._TINY
+
+
+def same_bits(a: np.ndarray, b: np.ndarray) -> None:
+    """Equal, NaN where NaN, and numbers of the same sign, zeros too (array_equal takes
+    -0.0 for 0.0). A NaN's own sign bit depends on which operand carried it."""
+    np.testing.assert_array_equal(a, b, strict=True)
+    if a.dtype.kind == "f":
+        number = ~np.isnan(b)
+        np.testing.assert_array_equal(np.signbit(a[number]), np.signbit(b[number]))
 
 
 def _method(name: str, compiled: bool) -> SteeringMethod:
@@ -64,12 +74,12 @@ def test_each_step_is_the_numpy_step(name: str) -> None:
         for _ in range(30):  # the methods' memories (smoothing, S2C's temporary target) too
             steer_f, gain_f = fast.steer(b, 0.05)
             steer_s, gain_s = slow.steer(b, 0.05)
-            np.testing.assert_array_equal(steer_f, steer_s, strict=True)
-            np.testing.assert_array_equal(gain_f, gain_s, strict=True)
+            same_bits(steer_f, steer_s)
+            same_bits(gain_f, gain_s)
             b.due = rng.random(b.shape) < 0.3
             ts = np.flatnonzero(rng.random(b.shape[0]) < 0.5)
             heads_f, heads_s = fast.reset_headings(b, ts), slow.reset_headings(b, ts)
-            np.testing.assert_array_equal(heads_f, heads_s, strict=True)
+            same_bits(heads_f, heads_s)
             b.ph = b.ph + steer_f + b.turn_step
             b.px = b.px + b.walk_advance * np.cos(b.ph)
             b.py = b.py + b.walk_advance * np.sin(b.ph)

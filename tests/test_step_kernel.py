@@ -19,6 +19,15 @@ from tests.spaces import disc, holed, irregular, l_shape, square
 BUFFER = 0.4
 
 
+def same_bits(a: np.ndarray, b: np.ndarray) -> None:
+    """Equal, NaN where NaN, and numbers of the same sign, zeros too (array_equal takes
+    -0.0 for 0.0). A NaN's own sign bit depends on which operand carried it."""
+    np.testing.assert_array_equal(a, b, strict=True)
+    if a.dtype.kind == "f":
+        number = ~np.isnan(b)
+        np.testing.assert_array_equal(np.signbit(a[number]), np.signbit(b[number]))
+
+
 def test_the_constants_are_the_references() -> None:
     # Written again in the kernel's file, since numba's cache is keyed on that file alone.
     assert (k.TURN, k.WALK) == (walker.TURN, walker.WALK)
@@ -49,6 +58,9 @@ def _state(rng: np.random.Generator, shape: tuple[int, int]) -> dict[str, np.nda
     s["rot_gain"] = rng.uniform(0.8, 1.49, shape)
     s["steer"] = rng.uniform(-0.02, 0.02, shape)
     s["steer_gain"] = rng.uniform(0.7, 1.4, shape)  # outside the limits too: clipped
+    # A NaN (a diverged policy's gain, a broken pose) stays NaN, as in numpy.
+    s["steer_gain"][0, 0] = s["gain"][0, 0] = np.nan
+    s["vx"][1, 1] = np.nan
     return s
 
 
@@ -112,7 +124,7 @@ def test_a_step_is_the_array_functions_step(steering: bool) -> None:
             (wx, vx), (wy, vy), (wh, vh), (got_phase, phase), (dist2, dist), (gain2, gain),
             (totals[0], w.adv), (totals[1], dist), (totals[2], w.adv * gain),
         ]:  # fmt: skip
-            np.testing.assert_array_equal(a, b, strict=True)
+            same_bits(a, b)
         assert events == np.count_nonzero(w.started) + np.count_nonzero(w.reached)
     assert events > 0  # the cases are all there
 
@@ -175,7 +187,7 @@ def test_resetting_users_turn_as_turn_toward_turns() -> None:
     want_over = in_reset & (want_phase == batch_module.RESET_WAIT).all(axis=1)
     got_ph, got_phase = ph.copy(), phase.copy()
     over, count = k.turn_in_place(got_ph, goal, got_phase, in_reset, max_turn)
-    np.testing.assert_array_equal(got_ph, want_ph, strict=True)
+    same_bits(got_ph, want_ph)
     np.testing.assert_array_equal(got_phase, want_phase, strict=True)
     np.testing.assert_array_equal(over, want_over, strict=True)
     assert count == np.count_nonzero(want_over) >= 1

@@ -105,12 +105,22 @@ def _signed_bearing(vx: float, vy: float, heading: float) -> float:
 
 
 @njit(inline="always")
+def _minimum(a: float, b: float) -> float:
+    return a if (a < b or a != a) else b  # np.minimum: a NaN wins, a tie (+0, -0) gives b
+
+
+@njit(inline="always")
+def _maximum(a: float, b: float) -> float:
+    return a if (a > b or a != a) else b  # np.maximum: a NaN wins, a tie (+0, -0) gives b
+
+
+@njit(inline="always")
 def _clip(value: float, lo: float, hi: float) -> float:
     # Each compiled module keeps its own small helpers, as its own constants: numba keys a
     # cached loop on the loop's file alone, so a helper imported from elsewhere and edited
-    # there would leave the cached loop on its old code.
-    v = value if value >= lo else lo
-    return v if v <= hi else hi
+    # there would leave the cached loop on its old code. np.clip with scalar bounds: a NaN
+    # stays NaN, and a value equal to a bound (+0 at -0, say) is kept as it is.
+    return lo if value < lo else (hi if value > hi else value)
 
 
 @njit(nogil=True)
@@ -159,7 +169,7 @@ def steer_to(
             by_curvature = 0.0
             if step / dt > WALKING_SPEED:
                 by_curvature = _clip(steer_dir / min_radius, -k_hi, k_hi) * step
-            g = _clip(1.0 + final / max(0.001, turn), gain_r_min, gain_r_max)
+            g = _clip(1.0 + final / _maximum(0.001, turn), gain_r_min, gain_r_max)
             by_rotation = 0.0
             if abs(turn_step[t, j]) / dt >= ROTATING_RATE:
                 by_rotation = turn_step[t, j] * (1.0 / g - 1.0)
@@ -243,11 +253,17 @@ def s2o_targets(
 _TINY = 1e-12  # rdw_sim.methods.forces' floor of a squared distance
 
 
-@njit()
+@njit(inline="always")
 def _pairwise_sum(a: FloatArray, n: int) -> float:
-    """numpy's ``add.reduce`` of ``a[:n]``, in its order: pairwise, eight accumulators in
-    blocks of at most 128 (numpy/_core/src/umath/loops_utils.h.src), so that a sum here
-    has the bits of the numpy it replaces."""
+    """numpy's ``add.reduce`` of ``a[:n]``, in its order: from the identity 0.0 (so eight
+    or more -0.0 terms give +0.0), then pairwise, eight accumulators in blocks of at most
+    128 (numpy/_core/src/umath/loops_utils.h.src), so that a sum here has the bits of the
+    numpy it replaces."""
+    return float(0.0 + _pairwise(a, n))
+
+
+@njit()
+def _pairwise(a: FloatArray, n: int) -> float:
     if n < 8:
         res = 0.0
         for i in range(n):
@@ -274,7 +290,7 @@ def _pairwise_sum(a: FloatArray, n: int) -> float:
         return float(res)
     half = n // 2
     half -= half % 8
-    return float(_pairwise_sum(a, half) + _pairwise_sum(a[half:], n - half))
+    return float(_pairwise(a, half) + _pairwise(a[half:], n - half))
 
 
 @njit(inline="always")
@@ -315,7 +331,7 @@ def thomas_force(
                 g = walls[j, e]
                 rx, ry, d = _from_nearest(px, py, g[0], g[1], g[2], g[3], g[4])
                 inner = wall_valid[j, e] and rx * g[5] + ry * g[6] > 0
-                inv = 1.0 / max(d * d, _TINY) if inner else 0.0
+                inv = 1.0 / _maximum(d * d, _TINY) if inner else 0.0
                 terms_x[e], terms_y[e] = rx * inv, ry * inv
             fx, fy = _pairwise_sum(terms_x, w), _pairwise_sum(terms_y, w)
             if any_obstacle:
@@ -328,7 +344,7 @@ def thomas_force(
                         key = d if obstacle_valid[j, r, e] else math.inf
                         if first or key < best:  # np.argmin: the first of equals
                             best, bx, by, bd, first = key, rx, ry, d, False
-                    inv = 1.0 / max(bd * bd, _TINY) if ring_valid[j, r] else 0.0
+                    inv = 1.0 / _maximum(bd * bd, _TINY) if ring_valid[j, r] else 0.0
                     terms_x[r], terms_y[r] = bx * inv, by * inv
                 fx = fx + _pairwise_sum(terms_x, p)
                 fy = fy + _pairwise_sum(terms_y, p)
@@ -444,7 +460,7 @@ def messinger_force(
             for i in range(m):
                 g = pieces[j, i]
                 dx, dy = x[t, j] - g[0], y[t, j] - g[1]
-                d = max(math.hypot(dx, dy), 1e-6)
+                d = _maximum(math.hypot(dx, dy), 1e-6)
                 mag = c * g[4] / math.pow(d, lam) if dx * g[2] + dy * g[3] > 0 else 0.0
                 terms_x[i], terms_y[i] = mag * dx / d, mag * dy / d
             out_x[t, j], out_y[t, j] = _normalised(
@@ -477,7 +493,7 @@ def messinger_steer(
             near = 1.0 - m / min_radius
             if m < min_radius:
                 rate = (1.0 - near) * rate + near * max_rate
-            curvature = steer_dir * (rate * _RADIANS) * dt / max(0.001, step)
+            curvature = steer_dir * (rate * _RADIANS) * dt / _maximum(0.001, step)
             by_curvature = 0.0
             if step / dt > WALKING_SPEED:
                 by_curvature = _clip(curvature, -k_hi, k_hi) * step
@@ -485,16 +501,6 @@ def messinger_steer(
             by_rotation = turn * (1.0 / g_r - 1.0) if abs(turn) / dt >= ROTATING_RATE else 0.0
             out[t, j] = by_rotation if abs(by_rotation) > abs(by_curvature) else by_curvature
     return out
-
-
-@njit(inline="always")
-def _minimum(a: float, b: float) -> float:
-    return a if (a <= b or a != a) else b  # np.minimum: a NaN wins
-
-
-@njit(inline="always")
-def _maximum(a: float, b: float) -> float:
-    return a if (a >= b or a != a) else b  # np.maximum: a NaN wins
 
 
 @njit(inline="always")
@@ -606,7 +612,7 @@ def dapf_force(
                     g = rows_of[e]
                     rx, ry, d = _from_nearest(px, py, g[0], g[1], g[2], g[3], g[4])
                     inner = valid[e] and sign * (rx * g[5] + ry * g[6]) > 0
-                    inv = 1.0 / max(d * d, 1e-12) if inner else 0.0
+                    inv = 1.0 / _maximum(d * d, 1e-12) if inner else 0.0
                     terms_x[e], terms_y[e] = rx * inv, ry * inv
                 fx = fx + _pairwise_sum(terms_x, count)
                 fy = fy + _pairwise_sum(terms_y, count)
@@ -629,7 +635,7 @@ def dapf_force(
                         d1 = math.inf
                         for e in range(w):
                             g = walls[j, e]
-                            d1 = min(d1, _from_nearest(cx, centre_y[j], g[0], g[1], g[2],
+                            d1 = _minimum(d1, _from_nearest(cx, centre_y[j], g[0], g[1], g[2],
                                                        g[3], g[4])[2])  # fmt: skip
                         score = b1 * d1 - b2 * math.hypot(0.5 + col, 0.5)
                     if col == 0 or score > top:  # np.argmax: the first best
