@@ -380,44 +380,67 @@ def test_a_process_back_on_its_data_dir_clears_its_earlier_lifes_placements(
 def test_the_placements_of_a_process_gone_for_good_move_to_interrupted(redis_url: str) -> None:
     # A process killed and never started again cannot clear its placements. Once its entry
     # has been gone forget_after seconds, a live process's heartbeat moves them out of the
-    # room hash into the interrupted one, which still answers for them.
+    # room hash to interrupted keys, which still answer for them.
     from server.shell.cluster import INTERRUPTED, ROOMS, Cluster
 
     now = [0.0]
 
-    async def go() -> list[object]:
-        cluster = Cluster(
-            redis_url, "node-a", "http://127.0.0.1:1", "ws://127.0.0.1:1",
-            lambda: (["rm_mine"], 1), forget_after=30.0, clock=lambda: now[0],
+    def cluster(node: str, local: list[str], logs: list[str]) -> Cluster:
+        return Cluster(
+            redis_url, node, "http://127.0.0.1:1", "ws://127.0.0.1:1",
+            lambda: (local, len(local)), logs=lambda: logs, forget_after=30.0,
+            clock=lambda: now[0],
         )  # fmt: skip
+
+    async def interrupted(c: Cluster) -> dict[str, str]:
+        keys = [k async for k in c.redis.scan_iter(match=INTERRUPTED + "*")]
+        return {k.removeprefix(INTERRUPTED): str(await c.redis.get(k)) for k in keys}
+
+    async def go() -> list[object]:
+        a = cluster("node-a", ["rm_mine"], [])
         seen: list[object] = []
         try:
-            r = cluster.redis
-            await r.hset(ROOMS, mapping={"rm_dead": "node-dead", "rm_b": "node-b"})
+            r = a.redis
+            await r.hset(
+                ROOMS, mapping={"rm_dead": "node-dead", "rm_b": "node-b", "rm_old": "node-c"}
+            )
             entry = {"node_id": "node-b", "http_url": "h", "ws_url": "w", "rooms": 1, "players": 0}
             await r.set("fairwalk:node:node-b", json.dumps(entry), px=60_000)  # alive, by hand
-            await cluster.start()  # the first beat: node-dead's placement is fresh news
+            await a.start()  # the first beat: the dead placements are fresh news
             seen.append(await r.hgetall(ROOMS))
             now[0] = 29.0
-            await asyncio.to_thread(cluster._beat)
+            await asyncio.to_thread(a._beat)
             seen.append(await r.hgetall(ROOMS))
             now[0] = 31.0
-            await asyncio.to_thread(cluster._beat)
+            await asyncio.to_thread(a._beat)
             seen.append(await r.hgetall(ROOMS))
-            seen.append(await r.hgetall(INTERRUPTED))
-            seen.append(await cluster.owner("rm_dead"))
-            seen.append({x["room_id"]: x["state"] for x in await cluster.rooms()})
-            await cluster.forget_logs(["rm_dead"])  # retention forgets the interruption too
-            seen.append(await r.hgetall(INTERRUPTED))
+            seen.append(await interrupted(a))
+            seen.append(await a.owner("rm_dead"))
+            seen.append({x["room_id"]: x["state"] for x in await a.rooms()})
+            # node-c comes back under its old id, rm_old closed: it drops that interruption;
+            # another process back on node-dead's data dir, under a new id, drops rm_dead's.
+            c = cluster("node-c", [], [])
+            await c.start()
+            d = cluster("node-new", [], ["rm_dead"])
+            await d.start()
+            seen.append(await interrupted(a))
+            await c.stop()
+            await d.stop()
+            await r.set(INTERRUPTED + "rm_gone", "node-x")
+            await a.forget_logs(["rm_gone"])  # retention forgets the interruption too
+            seen.append(await interrupted(a))
         finally:
-            await cluster.stop()
+            await a.stop()
         return seen
 
-    first, before, after, interrupted, owner, states, forgotten = asyncio.run(go())
+    first, before, after, moved, owner, states, back, forgotten = asyncio.run(go())
     placed = {"rm_mine": "node-a", "rm_b": "node-b"}
-    assert first == before == {**placed, "rm_dead": "node-dead"}
+    dead = {"rm_dead": "node-dead", "rm_old": "node-c"}
+    assert first == before == {**placed, **dead}
     assert after == placed
-    assert interrupted == {"rm_dead": "node-dead"}
+    assert moved == dead
     assert owner == ("node-dead", None)  # its process is gone: reported interrupted
-    assert states == {"rm_mine": "live", "rm_b": "live", "rm_dead": "interrupted"}
+    assert states == {"rm_mine": "live", "rm_b": "live", "rm_dead": "interrupted",
+                      "rm_old": "interrupted"}  # fmt: skip
+    assert back == {}
     assert forgotten == {}

@@ -14,16 +14,18 @@ Event logs stay in the SQLite store of the process that held the room; the ``log
 says which process that is, for every room ever placed, so any process can send a request
 for a closed room's log there.
 
-A process gone for good (killed, its machine lost) cannot clear its own placements; a
-process started again takes a new node id. So once a placement's process has had no entry
-for ``forget_after`` seconds, any live process's heartbeat moves it from ``rooms`` to
-``interrupted``, which goes on answering for it: ``rooms`` keeps only rooms that may be open.
+A process gone for good (killed, its machine lost) cannot clear its own placements, and a
+process started again usually takes a new node id. So once a placement's process has had no
+entry for ``forget_after`` seconds, any live process's heartbeat moves it, atomically, from
+``rooms`` to an ``interrupted:<room>`` key, which goes on answering for it for
+``interrupted_ttl`` seconds: ``rooms`` keeps only rooms that may be open. A process back
+under its old id, or on its old data dir, drops those of its own rooms at its first beat.
 
 Keys (prefix ``fairwalk:``): ``node:<id>`` a JSON entry with a TTL; ``rooms`` a hash of
-room id -> node id (rooms open now, or whose process died moments ago); ``interrupted`` a
-hash of room id -> node id (rooms whose process died holding them); ``logs`` a hash of room
-id -> node id (every room whose log a process keeps); ``space:<id>`` a stored space as JSON
-(its table in base64).
+room id -> node id (rooms open now, or whose process died moments ago);
+``interrupted:<room>`` the node id a room's process died holding it, with a TTL; ``logs``
+a hash of room id -> node id (every room whose log a process keeps); ``space:<id>`` a
+stored space as JSON (its table in base64).
 """
 
 from __future__ import annotations
@@ -44,7 +46,22 @@ log = logging.getLogger("fairwalk.cluster")
 
 PREFIX = "fairwalk:"
 ROOMS = PREFIX + "rooms"
-INTERRUPTED = PREFIX + "interrupted"
+INTERRUPTED = PREFIX + "interrupted:"  # + room id
+
+# Moves a dead process's placements out of the room hash: only while its entry is still
+# absent, and only those still placed on it, in one step (no beat of its own between).
+_SETTLE = """
+if redis.call('EXISTS', ARGV[1]) == 1 then return 0 end
+local moved = 0
+for i = 5, #ARGV do
+  if redis.call('HGET', KEYS[1], ARGV[i]) == ARGV[2] then
+    redis.call('SET', ARGV[4] .. ARGV[i], ARGV[2], 'PX', ARGV[3])
+    redis.call('HDEL', KEYS[1], ARGV[i])
+    moved = moved + 1
+  end
+end
+return moved
+"""
 LOGS = PREFIX + "logs"
 
 
@@ -85,6 +102,7 @@ class Cluster:
         heartbeat: float = 1.0,
         ttl: float = 3.0,
         forget_after: float = 30.0,
+        interrupted_ttl: float = 7 * 86400.0,
         clock: Callable[[], float] = time.monotonic,
     ) -> None:
         import redis
@@ -108,6 +126,7 @@ class Cluster:
         self.heartbeat = heartbeat
         self.ttl = ttl
         self.forget_after = forget_after
+        self.interrupted_ttl = interrupted_ttl
         self._clock = clock
         self._dead_since: dict[str, float] = {}  # node id -> when first seen without entry
         self._stopping = threading.Event()
@@ -156,6 +175,7 @@ class Cluster:
             # gone through, every beat tries again.
             self._republish = True
         held: set[str] = set()
+        own_interrupted: list[str] = []
         if self._republish:
             for row in self.spaces() if self.spaces is not None else []:
                 self._share(r, row)
@@ -166,6 +186,12 @@ class Cluster:
             # same data dir, under another node id) an earlier one: a placement of it that
             # is not open here now is stale, and would read as interrupted for good.
             held = set(logged)
+            # Interrupted rooms of this id (a process back under its old one) or of this
+            # store (back on its data dir) are ours to answer for again.
+            for key in r.scan_iter(match=INTERRUPTED + "*", count=1000):
+                room = key.removeprefix(INTERRUPTED)
+                if room in held or r.get(key) == self.node_id:
+                    own_interrupted.append(key)
         placed: dict[str, str] = r.hgetall(ROOMS)  # type: ignore[assignment]
         # This process's rooms read after the hash: a room made meanwhile is in neither
         # (or both), never taken for one that closed.
@@ -174,12 +200,16 @@ class Cluster:
         missing = [k for k in rooms if placed.get(k) != self.node_id]
         if gone:
             r.hdel(ROOMS, *gone)
+        if own_interrupted:
+            r.delete(*own_interrupted)
         if missing:
             items = [x for k in missing for x in (k, self.node_id)]
             r.hset(ROOMS, items=items)
             r.hset(LOGS, items=items)
-            r.hdel(INTERRUPTED, *missing)  # back after a stall longer than forget_after
-        self._settle_dead(r, {k: n for k, n in placed.items() if k not in set(gone)})
+            # Back after a stall longer than forget_after: no longer interrupted.
+            r.delete(*(INTERRUPTED + k for k in missing))
+        dropped = set(gone)
+        self._settle_dead(r, {k: n for k, n in placed.items() if k not in dropped})
         self._republish = False  # all of it went through: a beat that failed midway retries
 
     def _settle_dead(self, r: Any, placed: dict[str, str]) -> None:
@@ -192,11 +222,12 @@ class Cluster:
         now = self._clock()
         dead = [n for n, up in zip(owners, alive, strict=True) if not up]
         self._dead_since = {n: self._dead_since.get(n, now) for n in dead}
-        gone = {n for n in dead if now - self._dead_since[n] >= self.forget_after}
-        settled = [k for k, n in placed.items() if n in gone]
-        if settled:
-            r.hset(INTERRUPTED, items=[x for k in settled for x in (k, placed[k])])
-            r.hdel(ROOMS, *settled)
+        ttl_ms = str(int(self.interrupted_ttl * 1000))
+        for n in dead:
+            if now - self._dead_since[n] < self.forget_after:
+                continue
+            rooms = [k for k, owner in placed.items() if owner == n]
+            r.eval(_SETTLE, 1, ROOMS, self._key(n), n, ttl_ms, INTERRUPTED, *rooms)
 
     def _beat_loop(self) -> None:
         while not self._stopping.wait(self.heartbeat):
@@ -251,6 +282,7 @@ class Cluster:
         try:
             async with self.redis.pipeline(transaction=False) as pipe:
                 pipe.hdel(ROOMS, room_id)
+                pipe.delete(INTERRUPTED + room_id)  # closed while this process was stalled
                 pipe.hset(LOGS, room_id, self.node_id)
                 await pipe.execute()
         except Exception as exc:
@@ -261,14 +293,14 @@ class Cluster:
         their interruption."""
         for i in range(0, len(room_ids), 1000):  # bounded commands
             await self.redis.hdel(LOGS, *room_ids[i : i + 1000])
-            await self.redis.hdel(INTERRUPTED, *room_ids[i : i + 1000])
+            await self.redis.delete(*(INTERRUPTED + k for k in room_ids[i : i + 1000]))
 
     async def owner(self, room_id: str, *, of_log: bool = False) -> tuple[str | None, Node | None]:
         """The id of the process a room was placed on, and its entry if it is alive; with
         ``of_log``, of the process that keeps its log (the room may be closed)."""
         node_id = await self.redis.hget(ROOMS, room_id)
         if node_id is None:
-            node_id = await self.redis.hget(INTERRUPTED, room_id)
+            node_id = await self.redis.get(INTERRUPTED + room_id)
         if of_log:  # the log's record, else (placed before logs were recorded) the room's
             node_id = await self.redis.hget(LOGS, room_id) or node_id
         if node_id is None:
@@ -279,7 +311,12 @@ class Cluster:
     async def rooms(self) -> list[dict[str, Any]]:
         """Every placed room, and every room whose process died holding it: its process and
         whether that process is alive."""
-        placed = {**await self.redis.hgetall(INTERRUPTED), **await self.redis.hgetall(ROOMS)}
+        # The room hash first: a room moved meanwhile is then in one listing or both.
+        placed = await self.redis.hgetall(ROOMS)
+        keys = [k async for k in self.redis.scan_iter(match=INTERRUPTED + "*", count=1000)]
+        values = await self.redis.mget(keys) if keys else []
+        gone = {k.removeprefix(INTERRUPTED): v for k, v in zip(keys, values, strict=True) if v}
+        placed = {**gone, **placed}
         live = {n.node_id for n in await self.nodes()}
         return [
             {"room_id": r, "node_id": n, "state": "live" if n in live else "interrupted"}
