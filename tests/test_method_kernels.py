@@ -17,6 +17,7 @@ from rdw_sim.batch import Batch
 from rdw_sim.methods import forces, kernels, make_method
 from rdw_sim.methods.base import SteeringMethod
 from rdw_sim.walker import WALK
+from tests.bits import same_bits
 from tests.spaces import disc, holed, irregular, l_shape, square
 
 P = ControllerParams()
@@ -29,15 +30,6 @@ def test_the_constants_are_the_references() -> None:
     assert kernels.ROTATING_RATE == forces.ROTATING_RATE
     assert kernels.WALK == WALK
     assert kernels._TINY == forces._TINY
-
-
-def same_bits(a: np.ndarray, b: np.ndarray) -> None:
-    """Equal, NaN where NaN, and numbers of the same sign, zeros too (array_equal takes
-    -0.0 for 0.0). A NaN's own sign bit depends on which operand carried it."""
-    np.testing.assert_array_equal(a, b, strict=True)
-    if a.dtype.kind == "f":
-        number = ~np.isnan(b)
-        np.testing.assert_array_equal(np.signbit(a[number]), np.signbit(b[number]))
 
 
 def _method(name: str, compiled: bool) -> SteeringMethod:

@@ -14,18 +14,10 @@ from rdw_core.space import PhysicalSpace
 from rdw_sim import batch as batch_module
 from rdw_sim import step_kernel as k
 from rdw_sim import walker
+from tests.bits import same_bits
 from tests.spaces import disc, holed, irregular, l_shape, square
 
 BUFFER = 0.4
-
-
-def same_bits(a: np.ndarray, b: np.ndarray) -> None:
-    """Equal, NaN where NaN, and numbers of the same sign, zeros too (array_equal takes
-    -0.0 for 0.0). A NaN's own sign bit depends on which operand carried it."""
-    np.testing.assert_array_equal(a, b, strict=True)
-    if a.dtype.kind == "f":
-        number = ~np.isnan(b)
-        np.testing.assert_array_equal(np.signbit(a[number]), np.signbit(b[number]))
 
 
 def test_the_constants_are_the_references() -> None:
