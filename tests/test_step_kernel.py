@@ -191,3 +191,23 @@ def test_trials_finish_once_out_of_a_reset_and_every_user_is_past_the_distance()
     in_reset = np.array([False, False, True, False])
     done, count = k.finishing(live, in_reset, virtual, 4.0)
     assert done.tolist() == [True, False, False, False] and count == 1
+
+
+def test_slots_of_rooms_with_different_edge_and_corner_counts_are_the_reference() -> None:
+    # Padding: each slot reads only its own edges and rule corners.
+    spaces = [square(), holed(), irregular(), l_shape(), disc(vertices=64)]
+    rooms = tuple(s.clearance(BUFFER) for s in spaces)
+    rules = k.SlotRules.of(rooms)
+    rng = np.random.default_rng(12)
+    t = 300
+    x = np.stack([rng.uniform(s.walkable.bounds[0] - 0.5, s.walkable.bounds[2] + 0.5, t)
+                  for s in spaces], axis=1)  # fmt: skip
+    y = np.stack([rng.uniform(s.walkable.bounds[1] - 0.5, s.walkable.bounds[3] + 0.5, t)
+                  for s in spaces], axis=1)  # fmt: skip
+    h = rng.uniform(-4, 4, x.shape)
+    code, _ = k.reset_rule(x, y, h, np.ones(x.shape, dtype=bool), *rules.arrays, rules.buffer)
+    for j, room in enumerate(rooms):
+        decided = code[:, j] != k.UNDECIDED
+        want = room.reset_due(x[:, j], y[:, j], h[:, j])
+        np.testing.assert_array_equal((code[:, j] == k.DUE)[decided], want[decided])
+        assert want.any() and (~want).any()
