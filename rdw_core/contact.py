@@ -62,22 +62,15 @@ def contact_distance(
     # broadcast_arrays and broadcast_to cost more than the kernel for a few hundred paths,
     # and the controller asks for a few hundred at a time.
     shape = np.broadcast(x, y, heading, k).shape
-    geo = clearance.packed
     if isinstance(clearance, ClearanceStack):
         if len(shape) == 0 or shape[0] != len(clearance.members):
             raise RdwError("poses for a stack need the space index on their first axis")
         group = _flat(np.arange(shape[0]).reshape((-1,) + (1,) * (len(shape) - 1)), shape, np.intp)
     else:
         group = np.zeros(math.prod(shape), dtype=np.intp)
-    # Imported here, not at the top: numba costs half a second to import, which processes
-    # that never trace a path (bots, the command line) should not pay.
-    from rdw_core.contact_kernel import contact_lengths
-
-    out, due = contact_lengths(
-        _flat(x, shape), _flat(y, shape), _flat(heading, shape), _flat(k, shape), group,
-        geo.edge_ax, geo.edge_ay, geo.edge_dx, geo.edge_dy, geo.edge_nx, geo.edge_ny,
-        geo.edge_len2, geo.edge_count, geo.reflex_x, geo.reflex_y, geo.reflex_count,
-        clearance.buffer,
+    out, due = traced(
+        clearance, _flat(x, shape), _flat(y, shape), _flat(heading, shape), _flat(k, shape),
+        group,
     )  # fmt: skip
     # One inside test per position, not per (position, heading, curvature); ``|``
     # broadcasts it over the rest. One position in one room (a segment start, a turn) is
@@ -87,6 +80,29 @@ def contact_distance(
     else:
         inside = clearance.inside(x, y)
     return np.asarray(np.where(due.reshape(shape) | ~inside, 0.0, out.reshape(shape)))
+
+
+def traced(
+    clearance: Clearance | ClearanceStack,
+    x: FloatArray,
+    y: FloatArray,
+    heading: FloatArray,
+    curvature: FloatArray,
+    group: Any,
+) -> tuple[FloatArray, Any]:
+    """The contact kernel over flat float64 paths, path ``i`` in room ``group[i]`` of the
+    clearance's packed geometry: each one's first arc length where a reset is due, and
+    whether it is due at once (the origins' inside test is the caller's)."""
+    # Imported here, not at the top: numba costs half a second to import, which processes
+    # that never trace a path (bots, the command line) should not pay.
+    from rdw_core.contact_kernel import contact_lengths
+
+    geo = clearance.packed
+    return contact_lengths(  # type: ignore[no-any-return]
+        x, y, heading, curvature, group, geo.edge_ax, geo.edge_ay, geo.edge_dx, geo.edge_dy,
+        geo.edge_nx, geo.edge_ny, geo.edge_len2, geo.edge_count, geo.reflex_x, geo.reflex_y,
+        geo.reflex_count, clearance.buffer,
+    )  # fmt: skip
 
 
 def contact_distance_reference(

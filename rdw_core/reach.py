@@ -21,7 +21,7 @@ import numpy.typing as npt
 
 from rdw_core import libm
 from rdw_core.boundary import Clearance, ClearanceStack
-from rdw_core.contact import contact_distance
+from rdw_core.contact import contact_distance, traced
 from rdw_core.params import ControllerParams, FloatArray
 from rdw_core.space import PhysicalSpace
 
@@ -143,10 +143,7 @@ def reachable_many(
     else:
         group = np.zeros(g, dtype=np.intp)
     inside = np.asarray(clearance.inside(origins[:, 0:1], origins[:, 1:2])).reshape(g)
-    geo = clearance.packed
-    # numba: imported on first use
-    from rdw_core.contact_kernel import contact_lengths
-    from rdw_core.reach_kernel import reach_candidates, reach_results
+    from rdw_core.reach_kernel import reach_candidates, reach_results  # numba: on first use
 
     kind, s, chord, half, s_near, gain_vt, px, py, ph, pk, pg = reach_candidates(
         origins,
@@ -155,11 +152,7 @@ def reachable_many(
         np.ascontiguousarray(points, dtype=np.float64),
         group, params.gain_t_min, params.gain_t_max, params.min_radius,
     )  # fmt: skip
-    hit, due = contact_lengths(
-        px, py, ph, pk, pg, geo.edge_ax, geo.edge_ay, geo.edge_dx, geo.edge_dy, geo.edge_nx,
-        geo.edge_ny, geo.edge_len2, geo.edge_count, geo.reflex_x, geo.reflex_y,
-        geo.reflex_count, clearance.buffer,
-    )  # fmt: skip
+    hit, due = traced(clearance, px, py, ph, pk, pg)
     ok, heading, curvature, gain = reach_results(
         kind, s, chord, half, s_near, gain_vt, hit, due,
         np.ascontiguousarray(inside, dtype=np.bool_), params.gain_t_max,

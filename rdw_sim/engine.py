@@ -12,7 +12,6 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from types import ModuleType
-from typing import TYPE_CHECKING
 
 import numpy as np
 import numpy.typing as npt
@@ -24,9 +23,6 @@ from rdw_sim.batch import RESET_TURN, Batch, SimConfig
 from rdw_sim.methods import Method, PlanningMethod, SteeringMethod, make_method
 from rdw_sim.methods.base import IndexArray
 from rdw_sim.walker import TURN, WALK, BoolArray, WalkStep, some
-
-if TYPE_CHECKING:
-    pass
 
 
 @dataclass(frozen=True)

@@ -11,7 +11,7 @@ import numpy as np
 from rdw_core import libm
 from rdw_core.params import FloatArray
 from rdw_sim.batch import Batch
-from rdw_sim.methods.base import IndexArray, SteeringMethod
+from rdw_sim.methods.base import IndexArray, SteeringMethod, as_rows
 from rdw_sim.methods.forces import (
     apf_steer,
     curvature_turn,
@@ -135,8 +135,7 @@ class MessingerAPF(ThomasAPF):
             from rdw_sim.methods import kernels
 
             return kernels.messinger_force(  # type: ignore[no-any-return]
-                np.ascontiguousarray(x, dtype=np.float64),
-                np.ascontiguousarray(y, dtype=np.float64),
+                as_rows(x), as_rows(y),
                 self.pieces, self.C, self.LAMBDA,
             )  # fmt: skip
         dx = x[..., None] - self.pcx
@@ -286,8 +285,7 @@ class DAPF(ThomasAPF):
 
             r = self.rooms
             return kernels.dapf_force(  # type: ignore[no-any-return]
-                np.ascontiguousarray(x, dtype=np.float64),
-                np.ascontiguousarray(y, dtype=np.float64),
+                as_rows(x), as_rows(y),
                 r.wall_rows, r.wall_valid, r.walls.present, r.obstacle_edge_rows,
                 r.obstacle_edge_valid, r.obstacle_edges.present, self.corner_x,
                 self.corner_y, self.corners, self.centre_y, len(self.columns), self.B1,

@@ -58,9 +58,8 @@ class SteeringMethod(Method):
 
             r, o = self.rooms, self.rooms.obstacles
             return kernels.thomas_force(  # type: ignore[no-any-return]
-                np.ascontiguousarray(x, dtype=np.float64),
-                np.ascontiguousarray(y, dtype=np.float64),
-                r.wall_rows, r.wall_valid, r.obstacle_rows, o.valid, o.ring_valid, o.present,
+                as_rows(x), as_rows(y), r.wall_rows, r.wall_valid, r.obstacle_rows, o.valid,
+                o.ring_valid, o.present,
             )  # fmt: skip
         return thomas_force(self.rooms, x, y)
 
@@ -73,7 +72,7 @@ class SteeringMethod(Method):
 
             r = self.rooms
             return kernels.r2g_headings(  # type: ignore[no-any-return]
-                x, y, batch.ph[trials], batch.due[trials], _rows_of(fx), _rows_of(fy),
+                x, y, batch.ph[trials], batch.due[trials], as_rows(fx), as_rows(fy),
                 r.wall_rows, r.wall_valid, r.obstacle_edge_rows, r.obstacle_edge_valid,
                 r.obstacles.present, batch.params.buffer,
             )  # fmt: skip
@@ -82,8 +81,9 @@ class SteeringMethod(Method):
         )
 
 
-def _rows_of(values: FloatArray) -> FloatArray:
-    """A force component as the compiled loops take it: float64 ``(rows, n)``, C order."""
+def as_rows(values: FloatArray) -> FloatArray:
+    """Points or a force component as the compiled loops take them: float64 ``(rows, n)``,
+    C order (the array itself where it already is)."""
     return np.ascontiguousarray(values, dtype=np.float64)
 
 
