@@ -27,6 +27,7 @@ CPU-dependent ones.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -65,14 +66,71 @@ _SOURCES: dict[str, tuple[str, Any]] = {
     "arccos": (_ONE, _arccos), "tanh": (_ONE, _tanh), "power": (_TWO, _power),
 }  # fmt: skip
 
+SMALL_CALL = 64
+"""Elements up to which a call made before the function is compiled runs Python's ``math``
+over them instead (the same C functions, so the same bits). A process whose calls are all
+this small never imports numba: the service's own, whose one such call is its reset
+fallback's few dozen headings, would otherwise hold its event loop for a second or more
+(the import and the cache load) at the first fallback, when players are already waiting."""
 
-def __getattr__(name: str) -> np.ufunc:
-    """``libm.sin`` and the others, compiled (or loaded from numba's cache) on first use:
-    numba costs half a second to import, which processes that never call one (the
-    service's own, bots, the command line) should not pay."""
+
+def _finite_only(fn: Callable[[float], float]) -> Callable[[float], float]:
+    def call(x: float) -> float:
+        # Python's sin(inf) raises; the C library's is inf - inf's NaN (and NaN stays NaN).
+        return fn(x) if math.isfinite(x) else x - x
+
+    return call
+
+
+def _acos(x: float) -> float:
+    if -1.0 <= x <= 1.0:
+        return math.acos(x)
+    return x if math.isnan(x) else math.nan  # as the C library: a NaN passes through
+
+
+_ELEMENTWISE: dict[str, Callable[..., float]] = {
+    "sin": _finite_only(math.sin), "cos": _finite_only(math.cos), "arctan2": math.atan2,
+    "arccos": _acos, "tanh": math.tanh,
+}  # fmt: skip
+# power has no such path: Python's raises on overflow, where the C library's gives inf.
+
+
+class _NotYetCompiled:
+    """What ``libm.<name>`` is until that function is compiled: a call of at most
+    :data:`SMALL_CALL` elements (and no ``out=``) is Python's ``math``, any other call
+    compiles the ufunc, which the module attribute then is."""
+
+    def __init__(self, name: str) -> None:
+        self.__name__ = name
+        self._elementwise = _ELEMENTWISE.get(name)
+
+    def __call__(self, *args: Any, **kwargs: Any) -> Any:
+        if self._elementwise is not None and not kwargs:
+            arrays = np.broadcast_arrays(*(np.asarray(a, dtype=np.float64) for a in args))
+            shape = arrays[0].shape
+            if arrays[0].size <= SMALL_CALL:
+                columns = (a.ravel().tolist() for a in arrays)
+                flat = np.fromiter(map(self._elementwise, *columns), np.float64, arrays[0].size)
+                return flat.reshape(shape)[()]  # a NumPy scalar for scalar arguments
+        return _compiled(self.__name__)(*args, **kwargs)
+
+
+_PENDING = {name: _NotYetCompiled(name) for name in _SOURCES}
+
+
+def __getattr__(name: str) -> Any:
+    """``libm.sin`` and the others: compiled (or loaded from numba's cache) on their first
+    call with more than :data:`SMALL_CALL` elements. numba costs half a second to import,
+    which processes that never make such a call (the service's own, bots, the command
+    line) should not pay."""
     if name not in _SOURCES:
         raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    return _compiled(name)
+    return _PENDING[name]
+
+
+def _current(name: str) -> Any:
+    """The module attribute ``name`` as a caller outside would find it."""
+    return globals().get(name) or _PENDING[name]
 
 
 def _compiled(name: str) -> np.ufunc:
@@ -97,4 +155,4 @@ def sinc(x: npt.ArrayLike) -> npt.NDArray[np.float64]:
     where numpy's sin is the C library's) with this module's sin."""
     y = np.pi * np.asarray(x, dtype=np.float64)
     y = np.where(y, y, np.finfo(np.float64).eps)
-    return np.asarray(_compiled("sin")(y) / y)
+    return np.asarray(_current("sin")(y) / y)
