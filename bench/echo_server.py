@@ -1,11 +1,16 @@
-"""A bare uvicorn WebSocket echo server: the baseline for bench_server.py."""
+"""A bare uvicorn WebSocket echo server: the baseline for bench_server.py. With ``--sink``
+it parses each frame's JSON and answers nothing: the baseline for bench_transport.py (a
+headset's poses get no answer from FairWalk either)."""
 
 from __future__ import annotations
 
 import sys
 from typing import Any
 
+import orjson
 import uvicorn
+
+SINK = "--sink" in sys.argv
 
 
 async def app(scope: dict[str, Any], receive: Any, send: Any) -> None:
@@ -25,7 +30,10 @@ async def app(scope: dict[str, Any], receive: Any, send: Any) -> None:
         message = await receive()
         if message["type"] == "websocket.disconnect":
             return
-        await send({"type": "websocket.send", "text": message.get("text")})
+        if SINK:
+            orjson.loads(message.get("text") or "null")
+        else:
+            await send({"type": "websocket.send", "text": message.get("text")})
 
 
 if __name__ == "__main__":
