@@ -48,6 +48,7 @@ def _serve(args: argparse.Namespace) -> int:
     """Run the room service on uvicorn (settings: flags, else FAIRWALK_* variables)."""
     from pydantic import ValidationError
 
+    from rdw_core import libm
     from server.shell import logs
     from server.shell.runner import make_server
     from server.shell.settings import Settings
@@ -68,6 +69,8 @@ def _serve(args: argparse.Namespace) -> int:
         print(f"fairwalk serve: {name}: {err['msg']}", file=sys.stderr)
         return 2
     logs.configure(settings.log_level, settings.log_format)
+    # The event loop's own geometry (the reset fallback) must never stop to compile.
+    libm.use_python_math()
     print(f"FairWalk on http://{settings.host}:{settings.port} (data in {settings.data_dir})")
     if not settings.api_keys:
         if not (_loopback(settings.host) or settings.insecure):

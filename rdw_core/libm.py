@@ -66,13 +66,6 @@ _SOURCES: dict[str, tuple[str, Any]] = {
     "arccos": (_ONE, _arccos), "tanh": (_ONE, _tanh), "power": (_TWO, _power),
 }  # fmt: skip
 
-SMALL_CALL = 64
-"""Elements up to which a call made before the function is compiled runs Python's ``math``
-over them instead (the same C functions, so the same bits). A process whose calls are all
-this small never imports numba: the service's own, whose one such call is its reset
-fallback's few dozen headings, would otherwise hold its event loop for a second or more
-(the import and the cache load) at the first fallback, when players are already waiting."""
-
 
 def _finite_only(fn: Callable[[float], float]) -> Callable[[float], float]:
     def call(x: float) -> float:
@@ -92,45 +85,54 @@ _ELEMENTWISE: dict[str, Callable[..., float]] = {
     "sin": _finite_only(math.sin), "cos": _finite_only(math.cos), "arctan2": math.atan2,
     "arccos": _acos, "tanh": math.tanh,
 }  # fmt: skip
-# power has no such path: Python's raises on overflow, where the C library's gives inf.
+# power has no such form: Python's raises on overflow, where the C library's gives inf.
+
+_python_math = False
 
 
-class _NotYetCompiled:
-    """What ``libm.<name>`` is until that function is compiled: a call of at most
-    :data:`SMALL_CALL` elements (and no ``out=``) is Python's ``math``, any other call
-    compiles the ufunc, which the module attribute then is."""
+def use_python_math() -> None:
+    """From now on, in this process, the functions not yet compiled run Python's ``math``
+    over the elements (the same C functions, so the same bits, at about 0.1 us an element)
+    and never compile; ``power`` still compiles on first use.
+
+    ``fairwalk serve`` calls this: its event loop computes the reset fallback's heading,
+    and compiling there (numba's import and cache load, a second or more) would hold every
+    room just when a decision is already late. Its decision workers compile as usual."""
+    global _python_math
+    _python_math = True
+
+
+class _ByElement:
+    """A function of :data:`_ELEMENTWISE` over arrays: what numpy's ufunc call gives
+    (broadcasting, a NumPy scalar for scalars, ``out=``), element by element."""
 
     def __init__(self, name: str) -> None:
         self.__name__ = name
-        self._elementwise = _ELEMENTWISE.get(name)
+        self._fn = _ELEMENTWISE[name]
 
-    def __call__(self, *args: Any, **kwargs: Any) -> Any:
-        if self._elementwise is not None and not kwargs:
-            arrays = np.broadcast_arrays(*(np.asarray(a, dtype=np.float64) for a in args))
-            shape = arrays[0].shape
-            if arrays[0].size <= SMALL_CALL:
-                columns = (a.ravel().tolist() for a in arrays)
-                flat = np.fromiter(map(self._elementwise, *columns), np.float64, arrays[0].size)
-                return flat.reshape(shape)[()]  # a NumPy scalar for scalar arguments
-        return _compiled(self.__name__)(*args, **kwargs)
+    def __call__(self, *args: Any, out: Any = None) -> Any:
+        arrays = np.broadcast_arrays(*(np.asarray(a, dtype=np.float64) for a in args))
+        columns = (a.ravel().tolist() for a in arrays)
+        flat = np.fromiter(map(self._fn, *columns), np.float64, arrays[0].size)
+        result = flat.reshape(arrays[0].shape)
+        if out is None:
+            return result[()]  # a NumPy scalar for scalar arguments
+        out[...] = result
+        return out
 
 
-_PENDING = {name: _NotYetCompiled(name) for name in _SOURCES}
+_BY_ELEMENT = {name: _ByElement(name) for name in _ELEMENTWISE}
 
 
 def __getattr__(name: str) -> Any:
-    """``libm.sin`` and the others: compiled (or loaded from numba's cache) on their first
-    call with more than :data:`SMALL_CALL` elements. numba costs half a second to import,
-    which processes that never make such a call (the service's own, bots, the command
-    line) should not pay."""
+    """``libm.sin`` and the others, compiled (or loaded from numba's cache) on first use:
+    numba costs half a second to import, which processes that never call one (bots, the
+    command line) should not pay. After :func:`use_python_math`, Python's ``math``."""
     if name not in _SOURCES:
         raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    return _PENDING[name]
-
-
-def _current(name: str) -> Any:
-    """The module attribute ``name`` as a caller outside would find it."""
-    return globals().get(name) or _PENDING[name]
+    if _python_math and name in _BY_ELEMENT:
+        return _BY_ELEMENT[name]
+    return _compiled(name)
 
 
 def _compiled(name: str) -> np.ufunc:
@@ -155,4 +157,4 @@ def sinc(x: npt.ArrayLike) -> npt.NDArray[np.float64]:
     where numpy's sin is the C library's) with this module's sin."""
     y = np.pi * np.asarray(x, dtype=np.float64)
     y = np.where(y, y, np.finfo(np.float64).eps)
-    return np.asarray(_current("sin")(y) / y)
+    return np.asarray(__getattr__("sin")(y) / y)

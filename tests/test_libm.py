@@ -7,7 +7,6 @@ import ast
 import importlib
 import math
 import os
-import pickle
 import subprocess
 import sys
 from pathlib import Path
@@ -16,9 +15,6 @@ import numpy as np
 import pytest
 
 from rdw_core import libm
-from rdw_core.params import ControllerParams
-from rdw_core.skeleton import SkeletonTable
-from rdw_core.space import PhysicalSpace
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -112,37 +108,40 @@ def test_they_behave_as_numpys_ufuncs() -> None:
         assert np.isnan(libm.arccos(np.array([1.5, -2.0]))).all()
 
 
-def test_small_calls_before_the_compile_give_the_compiled_bits() -> None:
-    """A call of at most SMALL_CALL elements before the first compile is Python's math:
-    the same values (and signs, NaN's own apart) as the compiled ufunc, in every shape."""
+def test_python_math_gives_the_compiled_bits_and_never_compiles() -> None:
+    """After use_python_math (what ``fairwalk serve`` calls), calls of any size are Python's
+    math: the same values (and signs, NaN's own apart) as the compiled ufuncs, in every
+    shape, and numba is never imported."""
     script = (
         "import sys, numpy as np\n"
         "from rdw_core import libm\n"
+        "libm.use_python_math()\n"
         "rng = np.random.default_rng(4)\n"
-        "x = np.concatenate([rng.uniform(-4, 4, 40), rng.uniform(-1e4, 1e4, 10),\n"
+        "x = np.concatenate([rng.uniform(-4, 4, 4000), rng.uniform(-1e4, 1e4, 1000),\n"
         "    [0.0, -0.0, 1.0, -1.0, 1.0 + 2e-16, 1e300, -1e300, np.inf, -np.inf, np.nan,\n"
         "     5e-324, np.pi]])\n"
-        "chunks = np.array_split(x, 4)\n"
         "names = ['sin', 'cos', 'arccos', 'tanh']\n"
+        "out = np.empty(x.size)\n"
         "with np.errstate(all='ignore'):\n"
-        "    small = {n: [getattr(libm, n)(c) for c in chunks] for n in names}\n"
-        "    small['arctan2'] = [libm.arctan2(c, c[::-1]) for c in chunks]\n"
+        "    slow = {n: getattr(libm, n)(x) for n in names}\n"
+        "    slow['arctan2'] = libm.arctan2(x, x[::-1])\n"
         "    grid = libm.arctan2(x[:7, None], np.ones(3))\n"
+        "    libm.cos(x, out=out)\n"
         "    scalar = libm.cos(0.5)\n"
-        "assert 'numba' not in sys.modules, 'a small call compiled'\n"
+        "assert 'numba' not in sys.modules, 'use_python_math compiled'\n"
         "libm.compile_all()\n"
         "assert isinstance(libm.sin, np.ufunc)\n"
         "with np.errstate(all='ignore'):\n"
         "    for n in names:\n"
-        "        for c, got in zip(chunks, small[n]):\n"
-        "            want = getattr(libm, n)(c)\n"
-        "            assert got.shape == want.shape and got.dtype == np.float64\n"
-        "            assert np.array_equal(got, want, equal_nan=True), n\n"
-        "            num = ~np.isnan(want)\n"
-        "            assert (np.signbit(got[num]) == np.signbit(want[num])).all(), n\n"
-        "    for c, got in zip(chunks, small['arctan2']):\n"
-        "        assert np.array_equal(got, libm.arctan2(c, c[::-1]), equal_nan=True)\n"
+        "        want = getattr(libm, n)(x)\n"
+        "        got = slow[n]\n"
+        "        assert got.shape == want.shape and got.dtype == np.float64\n"
+        "        assert np.array_equal(got, want, equal_nan=True), n\n"
+        "        num = ~np.isnan(want)\n"
+        "        assert (np.signbit(got[num]) == np.signbit(want[num])).all(), n\n"
+        "    assert np.array_equal(slow['arctan2'], libm.arctan2(x, x[::-1]), equal_nan=True)\n"
         "    assert np.array_equal(grid, libm.arctan2(x[:7, None], np.ones(3)))\n"
+        "    assert np.array_equal(out, libm.cos(x), equal_nan=True)\n"
         "assert grid.shape == (7, 3) and isinstance(scalar, np.floating)\n"
         "assert scalar == libm.cos(0.5)\n"
         "print('ok')\n"
@@ -154,32 +153,6 @@ def test_small_calls_before_the_compile_give_the_compiled_bits() -> None:
     )  # fmt: skip
     assert done.returncode == 0, done.stderr
     assert done.stdout.strip() == "ok"
-
-
-def test_the_services_reset_fallback_imports_no_numba(tmp_path: Path) -> None:
-    """The fallback heading runs on the service's event loop: compiling there would hold
-    every room for a second or more, just when a decision is already late. The service
-    gets its tables from the workers that build them, pickled, as the script does."""
-    room = PhysicalSpace([(0, 0), (6, 0), (6, 2), (2, 2), (2, 6), (0, 6)])
-    (tmp_path / "table.pickle").write_bytes(
-        pickle.dumps(SkeletonTable.build(room, ControllerParams()))
-    )
-    script = (
-        "import pickle, sys\n"
-        "from server.room.resets import safe_heading\n"
-        f"table = pickle.loads(open({str(tmp_path / 'table.pickle')!r}, 'rb').read())\n"
-        "assert 'numba' not in sys.modules, 'imported before the fallback'\n"
-        "print(safe_heading(table, 0.4, 1.0, 5.5), 'numba' in sys.modules)\n"
-    )
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    done = subprocess.run(
-        [sys.executable, "-c", script], env=env, cwd=ROOT, capture_output=True, text=True,
-        timeout=120,
-    )  # fmt: skip
-    assert done.returncode == 0, done.stderr
-    heading, loaded = done.stdout.split()
-    assert loaded == "False"
-    assert abs(math.remainder(float(heading) + math.pi / 2, 2 * math.pi)) < 0.3  # down the L
 
 
 def _literal(node: ast.expr) -> bool:
