@@ -48,9 +48,8 @@ def _serve(args: argparse.Namespace) -> int:
     """Run the room service on uvicorn (settings: flags, else FAIRWALK_* variables)."""
     from pydantic import ValidationError
 
-    from rdw_core import libm
     from server.shell import logs
-    from server.shell.runner import make_server
+    from server.shell.runner import serve
     from server.shell.settings import Settings
 
     try:
@@ -69,8 +68,6 @@ def _serve(args: argparse.Namespace) -> int:
         print(f"fairwalk serve: {name}: {err['msg']}", file=sys.stderr)
         return 2
     logs.configure(settings.log_level, settings.log_format)
-    # The event loop's own geometry (the reset fallback) must never stop to compile.
-    libm.use_python_math()
     print(f"FairWalk on http://{settings.host}:{settings.port} (data in {settings.data_dir})")
     if not settings.api_keys:
         if not (_loopback(settings.host) or settings.insecure):
@@ -106,7 +103,7 @@ def _serve(args: argparse.Namespace) -> int:
             )
             return 2
         return _serve_many(settings, args.workers)
-    make_server(settings).run()
+    serve(settings)
     return 0
 
 
@@ -118,7 +115,7 @@ def _serve_many(settings: Settings, workers: int) -> int:
     import socket
     import subprocess
 
-    from server.shell.runner import make_server
+    from server.shell.runner import serve
 
     # Ids unique across machines sharing one Redis: the host name and the port.
     base = settings.node_id or f"{socket.gethostname()}-{settings.port}"
@@ -150,7 +147,7 @@ def _serve_many(settings: Settings, workers: int) -> int:
         # Each process announces its own address (a load balancer's would bounce redirects).
         public = f"http://{public_host}:{settings.port}"
         update = {"node_id": f"{base}-0", "public_url": public}
-        make_server(settings.model_copy(update=update)).run()
+        serve(settings.model_copy(update=update))
     finally:
         for child in children:
             child.terminate()

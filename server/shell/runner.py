@@ -8,6 +8,7 @@ from typing import Any
 import uvicorn
 from fastapi import FastAPI
 
+from rdw_core import libm
 from server.shell.app import create_app
 from server.shell.settings import Settings
 
@@ -45,3 +46,12 @@ class FairWalkServer(uvicorn.Server):
 
 def make_server(settings: Settings) -> FairWalkServer:
     return FairWalkServer(create_app(settings), settings)
+
+
+def serve(settings: Settings) -> None:
+    """Serve until stopped, as this process's one job (``fairwalk serve``). The geometry
+    its event loop runs itself (the reset fallback) uses Python's math rather than stopping
+    to compile (:func:`rdw_core.libm.use_python_math`): every player's pose waits on that
+    loop, and a compile holds it for a second or more."""
+    libm.use_python_math()
+    make_server(settings).run()
