@@ -1,12 +1,14 @@
-"""The pure room's per-pose cost: ``Room.handle`` for one player walking in a 5 m room
-(a benchmark, not a test). Every pose is inside the room and not due a reset, the path
-every pose of a live game takes. Run: .venv/bin/python bench/bench_room.py
+"""The pure room's per-pose cost: ``Room.handle`` for one player walking in a 5 m room,
+and in a room of 44 edges (a 40-point star around a square obstacle) (a benchmark, not a
+test). Every pose is inside the room and not due a reset, the path every pose of a live
+game takes. Run: .venv/bin/python bench/bench_room.py
 """
 
 from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 
 from rdw_core.params import ControllerParams
 from rdw_core.skeleton import SkeletonTable
@@ -18,8 +20,30 @@ POSES = 20_000
 RATE = 90.0
 
 
+def star_room() -> PhysicalSpace:
+    n = 40
+    ring = [
+        (5 + 4.5 * (1 if i % 2 else 0.8) * math.cos(2 * math.pi * i / n),
+         5 + 4.5 * (1 if i % 2 else 0.8) * math.sin(2 * math.pi * i / n))
+        for i in range(n)
+    ]  # fmt: skip
+    return PhysicalSpace(ring, [[(4, 4), (6, 4), (6, 6), (4, 6)]])
+
+
 def main() -> None:
-    table = SkeletonTable.build(PhysicalSpace.rectangle(5, 5), ControllerParams())
+    square = PhysicalSpace.rectangle(5, 5)
+    # The square: to and fro across its middle; the star: round the ring between the
+    # obstacle and the outer wall.
+    walk(square, "5 m room", lambda i: (2.5 + 0.3 * math.sin(i / 50), 2.5))
+    walk(
+        star_room(),
+        "44-edge room",
+        lambda i: (5 + 2.7 * math.cos(i / 400), 5 + 2.7 * math.sin(i / 400)),
+    )
+
+
+def walk(space: PhysicalSpace, name: str, at: Callable[[int], tuple[float, float]]) -> None:
+    table = SkeletonTable.build(space, ControllerParams())
     best = math.inf
     for _ in range(3):
         room = Room("rm_bench", tokens=lambda: "token")
@@ -31,7 +55,7 @@ def main() -> None:
                     "type": "pose",
                     "seq": i + 1,
                     "t": 0.0,
-                    "physical": {"x": 2.5 + 0.3 * math.sin(i / 50), "y": 2.5, "heading": 0.0},
+                    "physical": {"x": at(i)[0], "y": at(i)[1], "heading": 0.0},
                     "virtual": {"x": i * 0.01, "y": 0.0, "heading": 0.0},
                 }
             )
@@ -41,7 +65,7 @@ def main() -> None:
         for i, pose in enumerate(poses):
             room.handle("pl", pose, 1.0 + i / RATE)
         best = min(best, (time.perf_counter() - t0) / POSES)
-    print(f"Room.handle: {best * 1e6:.2f} us per pose (best of 3 x {POSES} poses, 5 m room)")
+    print(f"Room.handle: {best * 1e6:.2f} us per pose (best of 3 x {POSES} poses, {name})")
 
 
 if __name__ == "__main__":

@@ -40,6 +40,11 @@ NOT_DUE_STEPS = 36
 # Up to this many edges the one-pose checks run in plain Python; beyond, numpy and shapely
 # win over the loop.
 ONE_POSE_EDGES = 256
+# The one-pose checks' grid of clear cells (see Clearance.clear_at): at most this many
+# cells a side, and a cell counts as clear only this much farther from the walls than the
+# buffer and its own half-diagonal (shapely's distance is rounded; this is far above that).
+CLEAR_CELLS = 64
+CLEAR_MARGIN = 1e-6
 # Shewchuk's bound on the rounding error of a 2D orientation's sign: (3 + 16 eps) eps.
 ORIENTATION_ERROR = (3.0 + 16.0 * 2.0**-53) * 2.0**-53
 
@@ -165,6 +170,7 @@ class Clearance:
 
     __slots__ = (
         "_arrays",
+        "_clear_cells",
         "_core",
         "_deepest",
         "_edge_rows",
@@ -214,6 +220,7 @@ class Clearance:
         self._end_rows = [
             (float(ax), float(ay), float(bx), float(by)) for ax, ay, bx, by in self.edge_ends
         ]
+        self._clear_cells: tuple[float, float, float, int, int, bytes] | None = None
         self._core: Polygon | MultiPolygon | None = None  # built on first need (core)
         self._deepest: tuple[float, float, float] | None = None  # likewise (deepest)
 
@@ -231,12 +238,53 @@ class Clearance:
         """Boolean array: the points lie in the walkable region (boundary included)."""
         return shapely.intersects_xy(self.region, x, y)
 
+    def clear_at(self, x: float, y: float) -> bool:
+        """Whether ``(x, y)`` lies in a cell of the room's grid that is wholly inside and
+        farther than the buffer from every wall: there no reset is due whatever the
+        heading, and the one-pose checks answer at once (most poses of a game, in the
+        middle of the floor; a room of many edges otherwise loops over all of them).
+
+        The grid (at most :data:`CLEAR_CELLS` a side) is built on the first call: a cell
+        is clear when its centre is inside and more than the buffer plus its half-diagonal
+        (plus :data:`CLEAR_MARGIN`) from the boundary, so every point of it is inside, and
+        farther than the buffer from every edge and corner.
+        """
+        grid = self._clear_cells or self.prepare_one_pose_checks()
+        x0, y0, inv, nx, ny, clear = grid
+        fx, fy = (x - x0) * inv, (y - y0) * inv
+        if not (0.0 <= fx < nx and 0.0 <= fy < ny):  # off the grid (NaN too)
+            return False
+        return clear[int(fy) * nx + int(fx)] == 1
+
+    def prepare_one_pose_checks(self) -> tuple[float, float, float, int, int, bytes]:
+        """Build :meth:`clear_at`'s grid now (a few milliseconds, mostly in shapely, which
+        lets other threads run): the room server does it off its event loop when it loads
+        a room's table, rather than at the room's first pose."""
+        if self._clear_cells is not None:
+            return self._clear_cells
+        minx, miny, maxx, maxy = self.region.bounds
+        size = max(maxx - minx, maxy - miny) / CLEAR_CELLS
+        nx = max(1, math.ceil((maxx - minx) / size))
+        ny = max(1, math.ceil((maxy - miny) / size))
+        cx = minx + (np.arange(nx) + 0.5) * size
+        cy = miny + (np.arange(ny) + 0.5) * size
+        gx, gy = np.meshgrid(cx, cy)  # row j, column i: cell j * nx + i
+        points = shapely.points(gx.ravel(), gy.ravel())
+        far = shapely.distance(self.region.boundary, points)
+        need = self.buffer + size * math.sqrt(0.5) + CLEAR_MARGIN
+        clear = (far > need) & shapely.intersects(self.region, points)
+        self._clear_cells = (minx, miny, 1.0 / size, nx, ny, clear.astype(np.uint8).tobytes())
+        return self._clear_cells
+
     def inside_one(self, x: float, y: float) -> bool:
         """:meth:`inside` for one point, in plain Python: shapely's per-call overhead is
-        most of a pose's check in a room of a few dozen edges. Crossings of a ray toward
-        +x over every ring (even-odd, so holes and separate parts count right); a vertex
-        or a point on a horizontal edge is inside, as the boundary is, and a point within
-        rounding of any other edge gets shapely's exact answer."""
+        most of a pose's check in a room of a few dozen edges. A point in a clear cell
+        (:meth:`clear_at`) is inside; else crossings of a ray toward +x over every ring
+        (even-odd, so holes and separate parts count right); a vertex or a point on a
+        horizontal edge is inside, as the boundary is, and a point within rounding of any
+        other edge gets shapely's exact answer."""
+        if self.clear_at(x, y):
+            return True
         if len(self._edge_rows) > ONE_POSE_EDGES:
             return bool(shapely.intersects_xy(self.region, x, y))
         crossings = False
@@ -322,7 +370,10 @@ class Clearance:
     def reset_due_one(self, x: float, y: float, heading: float, inside: bool | None = None) -> bool:
         """:meth:`reset_due` for one pose, in plain Python: numpy's per-call overhead
         dominates for a single pose and a few dozen edges. ``inside``, when the caller
-        has already tested the point, saves a second test."""
+        has already tested the point, saves a second test. Nothing is due in a clear cell
+        (:meth:`clear_at`)."""
+        if self.clear_at(x, y):
+            return False
         if len(self._edge_rows) > ONE_POSE_EDGES:
             return bool(self.reset_due(np.array([x]), np.array([y]), np.array([heading]))[0])
         b = self.buffer

@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 import pytest
+import shapely
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -161,3 +162,34 @@ def test_the_one_point_test_agrees_with_shapely_within_rounding_of_a_slanted_wal
     assert star_clearance.inside_one(-1.5345794949927087, 1.8354194343225796) is bool(
         star_clearance.inside(-1.5345794949927087, 1.8354194343225796)
     )
+
+
+def test_a_clear_cell_is_inside_and_farther_than_the_buffer_from_every_wall() -> None:
+    """clear_at, the one-pose checks' shortcut, against shapely: every point it calls clear
+    (random ones, and the grid's own cell corners, where rounding picks the cell) is inside
+    and more than the buffer from the boundary; and it calls a good part of the floor
+    clear, so the shortcut is taken."""
+    from shapely.geometry import MultiPolygon, Polygon
+
+    from tests.spaces import pillars, star
+
+    two_parts = MultiPolygon(
+        [Polygon([(0, 0), (2, 0), (2, 2), (0, 2)]), Polygon([(3, 0), (5, 1), (3, 2)])]
+    )
+    rooms = [*(c.region for c in CLEARANCES), star().walkable, pillars(3, 6.0).walkable]
+    rng = np.random.Generator(np.random.PCG64(13))
+    for region in [*rooms, two_parts]:
+        for buffer in (0.05, B):
+            c = Clearance(region, buffer)
+            x0, y0, inv, nx, ny, _ = c.prepare_one_pose_checks()
+            minx, miny, maxx, maxy = region.bounds
+            corners_x, corners_y = np.meshgrid(x0 + np.arange(nx + 1) / inv,
+                                               y0 + np.arange(ny + 1) / inv)  # fmt: skip
+            x = np.concatenate([rng.uniform(minx - 0.3, maxx + 0.3, 3000), corners_x.ravel()])
+            y = np.concatenate([rng.uniform(miny - 0.3, maxy + 0.3, 3000), corners_y.ravel()])
+            clear = np.array([c.clear_at(float(a), float(b)) for a, b in zip(x, y, strict=True)])
+            assert clear[:3000].mean() > 0.05, (region.bounds, buffer)
+            points = shapely.points(x[clear], y[clear])
+            assert shapely.intersects(region, points).all()
+            assert (shapely.distance(region.boundary, points) > buffer).all()
+    assert not c.clear_at(math.nan, 1.0) and not c.clear_at(math.inf, 1.0)

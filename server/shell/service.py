@@ -308,6 +308,8 @@ class Service:
                 stored = self.store.put_table(key, space.to_dict(), blob)
                 self._extra_keys.add(key)
             await asyncio.wrap_future(stored)
+        # The per-pose checks' grid, built here rather than at the room's first pose.
+        await asyncio.to_thread(table.space.clearance(params.buffer).prepare_one_pose_checks)
         self.tables.put(table)
         return table
 
