@@ -43,7 +43,10 @@ def main() -> None:
 
 
 def walk(space: PhysicalSpace, name: str, at: Callable[[int], tuple[float, float]]) -> None:
-    table = SkeletonTable.build(space, ControllerParams())
+    params = ControllerParams()
+    table = SkeletonTable.build(space, params)
+    # As the service does when it loads a table (server.shell.service._loaded).
+    table.space.clearance(params.buffer).prepare_one_pose_checks()
     best = math.inf
     for _ in range(3):
         room = Room("rm_bench", tokens=lambda: "token")

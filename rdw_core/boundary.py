@@ -243,26 +243,32 @@ class Clearance:
         farther than the buffer from every wall: there no reset is due whatever the
         heading, and the one-pose checks answer at once (most poses of a game, in the
         middle of the floor; a room of many edges otherwise loops over all of them).
-
-        The grid (at most :data:`CLEAR_CELLS` a side) is built on the first call: a cell
-        is clear when its centre is inside and more than the buffer plus its half-diagonal
-        (plus :data:`CLEAR_MARGIN`) from the boundary, so every point of it is inside, and
-        farther than the buffer from every edge and corner.
-        """
-        grid = self._clear_cells or self.prepare_one_pose_checks()
+        False everywhere until :meth:`prepare_one_pose_checks` has built the grid."""
+        grid = self._clear_cells
+        if grid is None:
+            return False
         x0, y0, inv, nx, ny, clear = grid
         fx, fy = (x - x0) * inv, (y - y0) * inv
         if not (0.0 <= fx < nx and 0.0 <= fy < ny):  # off the grid (NaN too)
             return False
         return clear[int(fy) * nx + int(fx)] == 1
 
-    def prepare_one_pose_checks(self) -> tuple[float, float, float, int, int, bytes]:
-        """Build :meth:`clear_at`'s grid now (a few milliseconds, mostly in shapely, which
-        lets other threads run): the room server does it off its event loop when it loads
-        a room's table, rather than at the room's first pose."""
-        if self._clear_cells is not None:
-            return self._clear_cells
-        minx, miny, maxx, maxy = self.region.bounds
+    def prepare_one_pose_checks(self) -> None:
+        """Build :meth:`clear_at`'s grid (at most :data:`CLEAR_CELLS` a side): a cell is
+        clear when its centre is inside and more than the buffer plus its half-diagonal
+        (plus :data:`CLEAR_MARGIN`) from the boundary, so every point of it is inside and
+        farther than the buffer from every edge and corner.
+
+        The room server does this where it loads a table, off its event loop, before the
+        table is shared (the simulator and the controller never do: their lookups would
+        not repay the build). It works on its own copy of the region: a prepared geometry
+        (``self.region``) used by two threads at once corrupts GEOS's heap, and the event
+        loop may be testing points against this one meanwhile."""
+        region = shapely.from_wkb(shapely.to_wkb(self.region))
+        boundary = region.boundary
+        shapely.prepare(region)
+        shapely.prepare(boundary)
+        minx, miny, maxx, maxy = region.bounds
         size = max(maxx - minx, maxy - miny) / CLEAR_CELLS
         nx = max(1, math.ceil((maxx - minx) / size))
         ny = max(1, math.ceil((maxy - miny) / size))
@@ -270,11 +276,11 @@ class Clearance:
         cy = miny + (np.arange(ny) + 0.5) * size
         gx, gy = np.meshgrid(cx, cy)  # row j, column i: cell j * nx + i
         points = shapely.points(gx.ravel(), gy.ravel())
-        far = shapely.distance(self.region.boundary, points)
         need = self.buffer + size * math.sqrt(0.5) + CLEAR_MARGIN
-        clear = (far > need) & shapely.intersects(self.region, points)
+        # Not within ``need`` of the boundary (dwithin on a prepared boundary: a twentieth
+        # of the time shapely.distance takes in a room of 10,000 vertices).
+        clear = ~shapely.dwithin(boundary, points, need) & shapely.intersects(region, points)
         self._clear_cells = (minx, miny, 1.0 / size, nx, ny, clear.astype(np.uint8).tobytes())
-        return self._clear_cells
 
     def inside_one(self, x: float, y: float) -> bool:
         """:meth:`inside` for one point, in plain Python: shapely's per-call overhead is

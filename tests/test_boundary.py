@@ -11,7 +11,7 @@ import shapely
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from rdw_core.boundary import COS_VERTEX_RULE, Clearance, ClearanceStack
+from rdw_core.boundary import CLEAR_CELLS, COS_VERTEX_RULE, Clearance, ClearanceStack
 from rdw_core.space import PhysicalSpace
 from tests.spaces import disc, holed, irregular, l_shape
 
@@ -167,8 +167,9 @@ def test_the_one_point_test_agrees_with_shapely_within_rounding_of_a_slanted_wal
 def test_a_clear_cell_is_inside_and_farther_than_the_buffer_from_every_wall() -> None:
     """clear_at, the one-pose checks' shortcut, against shapely: every point it calls clear
     (random ones, and the grid's own cell corners, where rounding picks the cell) is inside
-    and more than the buffer from the boundary; and it calls a good part of the floor
-    clear, so the shortcut is taken."""
+    and more than the buffer from the boundary; it calls a good part of the floor clear, so
+    the shortcut is taken; and with it the one-pose checks still agree with the vectorised
+    ones. Before prepare_one_pose_checks nothing is clear (nothing builds it by the way)."""
     from shapely.geometry import MultiPolygon, Polygon
 
     from tests.spaces import pillars, star
@@ -181,15 +182,21 @@ def test_a_clear_cell_is_inside_and_farther_than_the_buffer_from_every_wall() ->
     for region in [*rooms, two_parts]:
         for buffer in (0.05, B):
             c = Clearance(region, buffer)
-            x0, y0, inv, nx, ny, _ = c.prepare_one_pose_checks()
             minx, miny, maxx, maxy = region.bounds
-            corners_x, corners_y = np.meshgrid(x0 + np.arange(nx + 1) / inv,
-                                               y0 + np.arange(ny + 1) / inv)  # fmt: skip
+            size = max(maxx - minx, maxy - miny) / CLEAR_CELLS
+            corners_x, corners_y = np.meshgrid(np.arange(minx, maxx + size, size),
+                                               np.arange(miny, maxy + size, size))  # fmt: skip
             x = np.concatenate([rng.uniform(minx - 0.3, maxx + 0.3, 3000), corners_x.ravel()])
             y = np.concatenate([rng.uniform(miny - 0.3, maxy + 0.3, 3000), corners_y.ravel()])
+            h = rng.uniform(-math.pi, math.pi, len(x))
+            assert not any(c.clear_at(float(a), float(b)) for a, b in zip(x, y, strict=True))
+            c.prepare_one_pose_checks()
             clear = np.array([c.clear_at(float(a), float(b)) for a, b in zip(x, y, strict=True)])
             assert clear[:3000].mean() > 0.05, (region.bounds, buffer)
             points = shapely.points(x[clear], y[clear])
             assert shapely.intersects(region, points).all()
             assert (shapely.distance(region.boundary, points) > buffer).all()
+            pairs = list(zip(x.tolist(), y.tolist(), h.tolist(), strict=True))
+            assert [c.inside_one(a, b) for a, b, _ in pairs] == c.inside(x, y).tolist()
+            assert [c.reset_due_one(a, b, t) for a, b, t in pairs] == c.reset_due(x, y, h).tolist()
     assert not c.clear_at(math.nan, 1.0) and not c.clear_at(math.inf, 1.0)

@@ -39,7 +39,7 @@ BLAS = {
 # numpy functions written over the inexact ufuncs.
 WRAPPERS = {"sinc", "angle", "hanning", "hamming", "blackman", "kaiser", "i0"}
 
-libm.compile_all()  # the ufuncs themselves (small calls before this are tested apart)
+libm.compile_all()  # the ufuncs themselves (use_python_math is tested in a process of its own)
 ONE = [
     (libm.sin, math.sin), (libm.cos, math.cos), (libm.arccos, math.acos),
     (libm.tanh, math.tanh),

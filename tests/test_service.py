@@ -336,10 +336,14 @@ def test_a_table_stored_in_an_older_format_is_built_again(tmp_path: Path) -> Non
             service.store.put_space("sp_old", "", space.to_dict(), old, key, {}, 0.0).result(5)
             table = await service.table_for("sp_old", params)
             assert table.key == key
+            # Built and loaded tables come with the per-pose checks' grid: the middle of
+            # the room is clear (the build happened in a thread, not at the first pose).
+            assert table.space.clearance(params.buffer).clear_at(1.5, 1.5)
             np.testing.assert_array_equal(table.t_max, SkeletonTable.build(space, params).t_max)
             service.tables.clear()  # the rebuilt table was stored: it loads without a build
             again = await service.table_for("sp_old", params)
             assert service.metrics.value("fairwalk_table_build_seconds_count") == 1
+            assert again.space.clearance(params.buffer).clear_at(1.5, 1.5)
             np.testing.assert_array_equal(again.t_max, table.t_max)
         finally:
             await service.stop()

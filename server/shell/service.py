@@ -296,9 +296,7 @@ class Service:
         if row["table_key"] == key:
             # A table written by an older version of the format is built again below.
             with contextlib.suppress(TableMismatchError):
-                table = await asyncio.to_thread(
-                    SkeletonTable.from_bytes, row["table"], space, params
-                )
+                table = await asyncio.to_thread(_loaded, row["table"], space, params)
         if table is None:
             table = await self.build_table(space, params)
             blob = table.to_bytes()
@@ -308,8 +306,6 @@ class Service:
                 stored = self.store.put_table(key, space.to_dict(), blob)
                 self._extra_keys.add(key)
             await asyncio.wrap_future(stored)
-        # The per-pose checks' grid, built here rather than at the room's first pose.
-        await asyncio.to_thread(table.space.clearance(params.buffer).prepare_one_pose_checks)
         self.tables.put(table)
         return table
 
@@ -360,7 +356,7 @@ class Service:
             log.error("table build failed: %r", exc)
             raise BuildRefusedError("the table builder failed; try again", busy=True) from None
         self.metrics.build_seconds.observe(seconds)
-        return await asyncio.to_thread(SkeletonTable.from_bytes, blob, space, params)
+        return await asyncio.to_thread(_loaded, blob, space, params)
 
     def _release_unused_tables(self) -> None:
         """Drop, from memory and from the store, the tables for other parameters than a
@@ -654,3 +650,12 @@ class Service:
         self._error_sent(code, (conn.player_id,), live)
         if not conn.push(encode(Error(code=code, message=message))) and live is not None:
             self._drop_slow(live, conn)
+
+
+def _loaded(blob: bytes, space: PhysicalSpace, params: ControllerParams) -> SkeletonTable:
+    """A table from its bytes, with the grid its rooms' per-pose checks read
+    (:meth:`rdw_core.boundary.Clearance.prepare_one_pose_checks`) built here, in a
+    thread, before anyone holds the table: not at a room's first pose, on the event loop."""
+    table = SkeletonTable.from_bytes(blob, space, params)
+    table.space.clearance(params.buffer).prepare_one_pose_checks()
+    return table
