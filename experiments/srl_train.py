@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from rdw_core import libm
 from rdw_core.params import FloatArray
 from rdw_core.space import PhysicalSpace
 from rdw_sim.methods.srl import ACTION_SIZE, OBSERVATION_SIZE, SrlPolicy, room_width
@@ -57,7 +58,9 @@ def act_many(candidates: FloatArray, obs: FloatArray, hidden: int = HIDDEN) -> F
         i += rows * cols
         b = candidates[:, i : i + cols]
         i += cols
-        h = np.tanh(np.einsum("per,prc->pec", h, w) + b[:, None, :])
+        # The C library's tanh, as the policy's own inference uses: numpy's rounds by the
+        # CPU (its AVX-512 loop), and a training run would then depend on the machine.
+        h = libm.tanh(np.einsum("per,prc->pec", h, w) + b[:, None, :])
     return np.asarray(h)
 
 
