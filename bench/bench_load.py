@@ -10,7 +10,9 @@ least-loaded process, and nothing is pinned: on this 2-core machine the server p
 and the bots share both cores, so the script also prints the servers' CPU per player at
 90 Hz and the number of players that CPU would allow on two whole cores.
 Run: .venv/bin/python bench/bench_load.py [--per-room 4] [--sync-hz 30] [--processes 2]
-(the shared world's relay: compare ``--per-room 6`` at ``--sync-hz 30`` and at 1).
+[--repeat 3] (the shared world's relay: compare ``--per-room 6`` at ``--sync-hz 30`` and at
+1; ``--repeat`` runs each step that many times and lets the median run's ping decide it,
+since one run's p99 moves a step or two on a busy machine).
 """
 
 from __future__ import annotations
@@ -67,7 +69,37 @@ def free_ports(n: int) -> int:
             continue
 
 
-def main(per_room: int, sync_hz: float, processes: int = 1, pin: bool = True) -> None:
+def _step(
+    plan: LoadPlan, players: int, server_pid: int, processes: int
+) -> tuple[float, bool, bool]:
+    """One run of a step, printed: (ping p99 ms, no drop or failure, the bots at rate)."""
+    c0, s0, t0 = time.process_time(), family_cpu_seconds(server_pid), time.monotonic()
+    s = run_load(plan, live=False)
+    wall = time.monotonic() - t0
+    client_cpu = (time.process_time() - c0) / wall
+    server_cpu = (family_cpu_seconds(server_pid) - s0) / wall
+    per_player = server_cpu / players  # cores per player at 90 Hz
+    sent = s["poses_sent"] / (players * RATE * DURATION)
+    clean = s["dropped"] == 0 and s["failed"] == 0
+    ok = s["ping_ms"]["p99"] < 20.0 and clean
+    bound = "client-bound" if sent < 0.95 else "at rate"
+    print(
+        f"{players:4d} players: {s['poses_per_s']:8,.0f} poses/s"
+        f" ({sent:5.1%} of owed, {bound})"
+        f"  ping p99 {s['ping_ms']['p99']:6.2f} ms  dropped {s['dropped']}"
+        f"  resets {s['resets']}  skew p99 {s['reset_skew_ms']['p99']:.2f} ms"
+        f"  cpu server {server_cpu:4.0%} bots {client_cpu:4.0%}"
+        f"  server {per_player * 1e3:.2f} ms CPU per player-second"
+        f" ({processes / per_player:,.0f} players on {processes} whole cores)"
+        f"  {'ok' if ok else 'over'}",
+        flush=True,
+    )
+    return float(s["ping_ms"]["p99"]), clean, sent >= 0.95
+
+
+def main(
+    per_room: int, sync_hz: float, processes: int = 1, pin: bool = True, repeat: int = 1
+) -> None:
     can_pin = hasattr(os, "sched_setaffinity") and (os.cpu_count() or 1) > 1
     pinned = pin and processes == 1 and can_pin
     if pinned:
@@ -109,28 +141,14 @@ def main(per_room: int, sync_hz: float, processes: int = 1, pin: bool = True) ->
                     rate=RATE,
                     duration=DURATION,
                 )
-                c0, s0, t0 = time.process_time(), family_cpu_seconds(server.pid), time.monotonic()
-                s = run_load(plan, live=False)
-                wall = time.monotonic() - t0
-                client_cpu = (time.process_time() - c0) / wall
-                server_cpu = (family_cpu_seconds(server.pid) - s0) / wall
-                per_player = server_cpu / players  # cores per player at 90 Hz
-                owed = players * RATE * DURATION
-                sent = s["poses_sent"] / owed
-                ok = s["ping_ms"]["p99"] < 20.0 and s["dropped"] == 0 and s["failed"] == 0
-                bound = "client-bound" if sent < 0.95 else "at rate"
-                print(
-                    f"{players:4d} players: {s['poses_per_s']:8,.0f} poses/s"
-                    f" ({sent:5.1%} of owed, {bound})"
-                    f"  ping p99 {s['ping_ms']['p99']:6.2f} ms  dropped {s['dropped']}"
-                    f"  resets {s['resets']}  skew p99 {s['reset_skew_ms']['p99']:.2f} ms"
-                    f"  cpu server {server_cpu:4.0%} bots {client_cpu:4.0%}"
-                    f"  server {per_player * 1e3:.2f} ms CPU per player-second"
-                    f" ({processes / per_player:,.0f} players on {processes} whole cores)"
-                    f"  {'ok' if ok else 'over'}",
-                    flush=True,
-                )
-                if not ok or sent < 0.95:
+                runs = [_step(plan, players, server.pid, processes) for _ in range(repeat)]
+                p99s = sorted(p99 for p99, _, _ in runs)
+                # The median run's ping decides the step; any drop or lag fails it.
+                ok = p99s[len(p99s) // 2] < 20.0 and all(clean for _, clean, _ in runs)
+                if repeat > 1:
+                    print(f"      median ping p99 {p99s[len(p99s) // 2]:.2f} ms: "
+                          f"{'ok' if ok else 'over'}", flush=True)  # fmt: skip
+                if not ok or not all(at_rate for _, _, at_rate in runs):
                     break
                 knee = players
             print(
@@ -156,5 +174,8 @@ if __name__ == "__main__":
     parser.add_argument(
         "--no-pin", action="store_true", help="one process unpinned too (as with --processes)"
     )
+    parser.add_argument(
+        "--repeat", type=int, default=1, help="runs of each step; the median ping decides it"
+    )
     args = parser.parse_args()
-    main(args.per_room, args.sync_hz, args.processes, pin=not args.no_pin)
+    main(args.per_room, args.sync_hz, args.processes, pin=not args.no_pin, repeat=args.repeat)
