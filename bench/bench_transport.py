@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import asyncio
 import os
+import socket
 import subprocess
 import sys
 import tempfile
@@ -49,8 +50,6 @@ def start(cmd: list[str], port: int, env: dict[str, str]) -> subprocess.Popen[by
         os.sched_setaffinity(proc.pid, {0})
     for _ in range(100):
         try:
-            import socket
-
             socket.create_connection(("127.0.0.1", port), timeout=0.2).close()
             return proc
         except OSError:

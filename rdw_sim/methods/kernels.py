@@ -405,24 +405,6 @@ def _nearest_one(
 
 
 @njit(nogil=True)
-def nearest_points(
-    x: FloatArray, y: FloatArray, walls: FloatArray, wall_valid: Any, edges: FloatArray,
-    edge_valid: Any, any_obstacle: bool,
-) -> tuple[FloatArray, FloatArray, FloatArray]:  # fmt: skip
-    """:func:`rdw_sim.methods.forces.nearest_obstacle_point` at points ``(rows, n)``;
-    ``edges`` ``(n, E, 7)`` are the obstacles' edges in one row per slot."""
-    rows, n = x.shape
-    out_x, out_y, out_d = np.empty((rows, n)), np.empty((rows, n)), np.empty((rows, n))
-    for t in range(rows):
-        for j in range(n):
-            out_x[t, j], out_y[t, j], out_d[t, j] = _nearest_one(
-                x[t, j], y[t, j], walls[j], wall_valid[j], edges[j], edge_valid[j],
-                any_obstacle,
-            )  # fmt: skip
-    return out_x, out_y, out_d
-
-
-@njit(nogil=True)
 def r2g_headings(
     x: FloatArray, y: FloatArray, heading: FloatArray, triggered: Any, fx: FloatArray,
     fy: FloatArray, walls: FloatArray, wall_valid: Any, edges: FloatArray, edge_valid: Any,
