@@ -131,7 +131,6 @@ class Service:
         self._ticker: asyncio.Task[None] | None = None
         self._syncer: asyncio.Task[None] | None = None
         self._retention: asyncio.Task[None] | None = None
-        self._warming: asyncio.Future[None] | None = None
         self._draining = False
         self.cluster: Cluster | None = None
         self._free_tasks: set[asyncio.Task[Any]] = set()
@@ -150,11 +149,9 @@ class Service:
     # -- life cycle ----------------------------------------------------------------------
 
     async def start(self) -> None:
-        # The workers start in a thread of their own: pebble starts them in the thread that
-        # first submits, and each waits for the forkserver to import and compile the kernels
-        # (seconds, and many more where numba's cache is cold, as in a fresh image), which
-        # held this loop, and with it uvicorn's start and /healthz, all that while.
-        self._warming = asyncio.ensure_future(asyncio.to_thread(self.decisions.warm))
+        # Workers first: starting them can hold this thread for a while on a busy machine,
+        # and a cluster entry written before that could expire before its next heartbeat.
+        self.decisions.warm()
         s = self.settings
         if s.redis_url:
             http_url = (s.public_url or f"http://{s.host}:{s.port}").rstrip("/")
@@ -195,9 +192,6 @@ class Service:
             await conn.wait_closed()
 
     async def stop(self) -> None:
-        if self._warming is not None:
-            with contextlib.suppress(Exception):  # a pool that never came up: nothing to stop
-                await self._warming
         for loop_task in (self._ticker, self._syncer, self._retention):
             if loop_task:
                 loop_task.cancel()
