@@ -93,7 +93,10 @@ def test_the_image_file_set_builds_and_serves(tmp_path: Path) -> None:
     cmd = [sys.executable, "-m", "fairwalk", "serve", "--port", str(port), "--data-dir", "d"]
     proc = subprocess.Popen(cmd, cwd=run_dir, env=env, stdout=subprocess.DEVNULL)
     try:
-        deadline = time.monotonic() + 60
+        # The wheel's copies of the kernels have no numba cache: the workers' forkserver
+        # compiles them before the service answers, a minute or more while the rest of
+        # the suite shares the machine (under 15 s alone).
+        deadline = time.monotonic() + 180
         while True:
             try:
                 with urllib.request.urlopen(f"http://127.0.0.1:{port}/healthz", timeout=1) as r:
@@ -115,4 +118,4 @@ def test_the_image_file_set_builds_and_serves(tmp_path: Path) -> None:
         assert where.startswith(str(site))
     finally:
         proc.terminate()
-        proc.wait(timeout=20)
+        proc.wait(timeout=60)
