@@ -528,11 +528,15 @@ class ClearanceStack:
         """Inside test for poses with the room index on their first axis."""
         x = np.asarray(x, dtype=np.float64)
         y = np.asarray(y, dtype=np.float64)
-        shape = np.broadcast_shapes(x.shape, y.shape)
-        xb, yb = np.broadcast_to(x, shape), np.broadcast_to(y, shape)
-        if shape[0] != len(self.members):
+        if x.shape != y.shape:  # the controller's own calls agree already: no broadcast
+            shape = np.broadcast_shapes(x.shape, y.shape)
+            x, y = np.broadcast_to(x, shape), np.broadcast_to(y, shape)
+        if x.ndim == 0 or x.shape[0] != len(self.members):
             raise RdwError("poses for a stack need the space index on their first axis")
-        return np.stack([m.inside(xb[i], yb[i]) for i, m in enumerate(self.members)])
+        out = np.empty(x.shape, dtype=bool)
+        for i, m in enumerate(self.members):
+            out[i] = m.inside(x[i], y[i])
+        return out
 
     def inside_slots(self, x: FloatArray, y: FloatArray) -> BoolArray:
         """Inside test for poses ``(..., G)`` with the room index on their last axis."""

@@ -12,6 +12,7 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from types import ModuleType
+from typing import TYPE_CHECKING
 
 import numpy as np
 import numpy.typing as npt
@@ -23,6 +24,9 @@ from rdw_sim.batch import RESET_TURN, Batch, SimConfig
 from rdw_sim.methods import Method, PlanningMethod, SteeringMethod, make_method
 from rdw_sim.methods.base import IndexArray
 from rdw_sim.walker import TURN, WALK, BoolArray, WalkStep, some
+
+if TYPE_CHECKING:
+    from rdw_sim.step_kernel import SlotRules
 
 
 @dataclass(frozen=True)
@@ -112,7 +116,7 @@ class Simulation:
         moving = _walk(b, m, k)
         due, maybe = k.reset_rule(b.px, b.py, b.ph, moving, *self.rules.arrays, self.rules.buffer)
         if maybe:
-            _start_common_resets(b, m, _undecided_resolved(b, due, k.UNDECIDED))
+            _start_common_resets(b, m, _undecided_resolved(b, due, k.UNDECIDED), k, self.rules)
         over, resumed = k.turn_in_place(
             b.ph, b.reset_heading, b.phase, b.in_reset, b.config.turn_rate * b.config.dt
         )
@@ -201,9 +205,11 @@ def _undecided_resolved(b: Batch, due: npt.NDArray[np.int8], undecided: int) -> 
     return np.asarray(due, dtype=bool)
 
 
-def _start_common_resets(b: Batch, m: Method, due: BoolArray) -> None:
+def _start_common_resets(
+    b: Batch, m: Method, due: BoolArray, kernel: ModuleType, rules: SlotRules
+) -> None:
     """A trial in which any moving user is ``due`` starts a common reset for all its
-    users."""
+    users (``kernel`` and ``rules``: the reset rule, as :meth:`Simulation.step` has it)."""
     trial_due = due.any(axis=1) & ~b.in_reset & b.live
     if not some(trial_due):
         return
@@ -223,10 +229,10 @@ def _start_common_resets(b: Batch, m: Method, due: BoolArray) -> None:
             b.reset_heading[t] = heads
             b.next_kappa[t] = np.clip(curvs, -k_hi, k_hi)
             b.next_gain[t] = np.clip(gains, b.params.gain_t_min, b.params.gain_t_max)
-    _turn_where_not_due(b, ts)
+    _turn_where_not_due(b, ts, kernel, rules)
 
 
-def _turn_where_not_due(b: Batch, ts: IndexArray) -> None:
+def _turn_where_not_due(b: Batch, ts: IndexArray, kernel: ModuleType, rules: SlotRules) -> None:
     """A reset heading still due where its user stands would start the next common reset
     at the first step, and the next, for ever: R2G's, in the spikes of a star-shaped room,
     held every baseline there to a reset every two seconds and no walk at all. Such a user
@@ -234,12 +240,20 @@ def _turn_where_not_due(b: Batch, ts: IndexArray) -> None:
     gains (a planning method's were planned for the heading it chose); any other heading
     is kept as the method chose it."""
     heads = b.reset_heading[ts]
-    due = np.asarray(b.geo.reset_due(b.px[ts], b.py[ts], heads), dtype=bool)
-    for i, j in zip(*np.nonzero(due), strict=True):
+    # The reset rule's own loop, as every step asks it (a numpy pass over every edge cost
+    # a fifth of a steering method's whole trial).
+    everyone = np.ones(heads.shape, dtype=np.bool_)
+    codes, count = kernel.reset_rule(
+        b.px[ts], b.py[ts], heads, everyone, *rules.arrays, rules.buffer
+    )
+    if not count:
+        return
+    for i, j in zip(*np.nonzero(codes), strict=True):
         t = int(ts[i])
-        b.reset_heading[t, j] = b.geo.clearances[j].heading_not_due(
-            float(b.px[t, j]), float(b.py[t, j]), float(heads[i, j])
-        )
+        x, y = float(b.px[t, j]), float(b.py[t, j])
+        if codes[i, j] == kernel.UNDECIDED and b.geo.clearances[j].inside(x, y):
+            continue  # within rounding of an edge's line, and inside: not due
+        b.reset_heading[t, j] = b.geo.clearances[j].heading_not_due(x, y, float(heads[i, j]))
         b.next_kappa[t, j] = 0.0
         b.next_gain[t, j] = 1.0
 

@@ -19,7 +19,13 @@ class Bottleneck(PlanningMethod):
     def setup(self, batch: Batch) -> None:
         super().setup(batch)
         self.controller = MultiUserController(batch.params)
-        self.tables = [SkeletonTable.build(s, batch.params) for s in batch.geo.spaces]
+        # One table per distinct room: a configuration of n equal rooms gives every slot
+        # the same space object, and a build costs a fifth of a second or more.
+        built: dict[int, SkeletonTable] = {}
+        for s in batch.geo.spaces:
+            if id(s) not in built:
+                built[id(s)] = SkeletonTable.build(s, batch.params)
+        self.tables = [built[id(s)] for s in batch.geo.spaces]
 
     def _user(self, batch: Batch, t: int, j: int) -> UserState:
         return UserState(
