@@ -5,12 +5,15 @@ user model (:mod:`rdw_sim.walker`), applies the gains it receives, turns to the 
 heading at 90 deg/s when told to reset, reports ``reset_done``, waits for ``resume``,
 streams poses at a fixed rate, keeps a clock offset and round-trip estimate from
 ``ping``, and reconnects with its reconnect token after a drop, backing off exponentially.
+
+The protocol is this class's, without I/O (frames in: :meth:`Bot.on_frame`; frames out:
+:meth:`Bot.tick`); :mod:`clients.sim_client.connection` is its one I/O shell, a sans-I/O
+WebSocket and a timer per pose, which :meth:`Bot.run` and a load test's fleet share.
 """
 
 from __future__ import annotations
 
 import asyncio
-import contextlib
 import math
 import time
 from collections import Counter
@@ -18,16 +21,16 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import orjson
-import websockets
-from websockets.asyncio.client import ClientConnection
 
-from clients.errors import ClientError, JoinRefusedError
+from clients.errors import ClientError
 from clients.http import call, request
+from clients.sim_client.connection import JOIN_FAILURES, Player
 from rdw_core.space import PhysicalSpace
 from rdw_sim.seeding import np_random
 from rdw_sim.walker import Walker, random_start, random_turn_target
 
 WORLD_PREFIX = '{"type":"world"'
+WORLD_PREFIX_BYTES = WORLD_PREFIX.encode()
 WORLDS_READ_EVERY = 30
 RESET_TURN_RATE = math.pi / 2  # 90 deg/s
 RESET_FACING = math.radians(1.0)
@@ -95,7 +98,7 @@ class Bot:
         self.player_id = ""
         self._worlds_skipped = 0
         self.frames: list[str] = []  # every frame received, when recording
-        self.ws: ClientConnection | None = None
+        self._player: Player | None = None  # the connection, once joined
         self.space: PhysicalSpace | None = None
         self.walker = Walker((0.0, 0.0, 0.0), speed=speed)
         self.target: tuple[float, float] | None = None
@@ -115,7 +118,30 @@ class Bot:
     # -- joining -------------------------------------------------------------------------
 
     async def join(self) -> None:
-        seat = await asyncio.to_thread(
+        """A seat through the HTTP API, then the WebSocket to its process, up to the
+        ``welcome`` (raises what went wrong: a refused seat or hello, an unreachable or
+        silent service)."""
+        player = Player(self)
+        await player.join()
+        self._player = player
+
+    async def run(self, duration: float, offset: float = 0.0) -> BotStats:
+        """Join (if not yet), play for ``duration`` seconds, the first pose ``offset``
+        seconds in, then say bye; reconnects with the reconnect token after a drop."""
+        if self._player is None:
+            try:
+                await self.join()
+            except JOIN_FAILURES:
+                self.stats.failed = True
+                return self.stats
+        assert self._player is not None
+        await self._player.play(duration, offset)
+        return self.stats
+
+    async def reserve_seat(self) -> dict[str, Any]:
+        """A seat in the room, through the HTTP API: its player id, WebSocket address and
+        seat token (the address is kept for reconnecting)."""
+        seat: dict[str, Any] = await asyncio.to_thread(
             call,
             "POST",
             f"{self.server}/v1/rooms/{self.room_id}/seats",
@@ -123,95 +149,29 @@ class Bot:
         )
         self.player_id = seat["player_id"]
         self._ws_url = seat["ws_url"]
-        await self._connect({"seat_token": seat["seat_token"]})
+        return seat
 
-    async def _connect(self, credentials: dict[str, str]) -> None:
-        ws = await websockets.connect(
-            self._ws_url, open_timeout=5, close_timeout=2, compression=None, max_queue=None
-        )
-        await _send(ws, {"type": "hello", "protocol": 1, **credentials})
-        while True:
-            raw = await asyncio.wait_for(ws.recv(), 5)
-            if self.record:
-                self.frames.append(str(raw))
-            msg = orjson.loads(raw)
-            if msg["type"] == "welcome":
-                break
-            if msg["type"] == "error":
-                await ws.close()
-                raise JoinRefusedError(msg["code"], msg["message"])
-        first = self.space is None
-        self.ws = ws
-        self.stats.connects += 1
-        self._reconnect_token = msg["reconnect_token"]
-        self.target_mode = msg["target_mode"]
-        if first:
-            self.space = PhysicalSpace.from_dict(msg["space"], buffer=msg["params"]["buffer"])
-            self._place(msg["params"]["buffer"])
+    @property
+    def ws_url(self) -> str:
+        """The WebSocket address of the seat's process (empty before a seat)."""
+        return self._ws_url
 
-    def _place(self, buffer: float) -> None:
-        """Start somewhere in the room with clearance, facing a random way."""
-        assert self.space is not None
-        start = random_start(self.rng, self.space.clearance(buffer), buffer + START_MARGIN)
-        self.walker = Walker(start, speed=self.speed)
+    @property
+    def stopping(self) -> bool:
+        return self._stopping
 
-    # -- running -------------------------------------------------------------------------
+    def stop(self) -> None:
+        """End the run now: bye, and the connection closed."""
+        self._stopping = True
+        if self._player is not None:
+            self._player.finish()
 
-    async def run(self, duration: float) -> BotStats:
-        """Join (if not yet), play for ``duration`` seconds, then say bye."""
-        try:
-            if self.ws is None:
-                await self.join()
-        except (OSError, ClientError, TimeoutError, websockets.WebSocketException):
-            self.stats.failed = True
-            return self.stats
-        deadline = time.monotonic() + duration
-        while time.monotonic() < deadline and not self._stopping:
-            ws = self.ws
-            assert ws is not None
-            tasks = [
-                asyncio.create_task(self._read(ws)),
-                asyncio.create_task(self._play(ws, deadline)),
-                asyncio.create_task(self._ping(ws)),
-            ]
-            done, pending = await asyncio.wait(tasks, return_when=asyncio.FIRST_COMPLETED)
-            for t in done:  # a dropped socket ends the reader: retrieved, not left to warn
-                if not t.cancelled():
-                    t.exception()
-            for t in pending:
-                t.cancel()
-            for t in pending:
-                with contextlib.suppress(asyncio.CancelledError, websockets.ConnectionClosed):
-                    await t
-            if time.monotonic() >= deadline or self._stopping:
-                break
-            self.stats.drops += 1
-            if not await self._reconnect(deadline):
-                self.stats.failed = True
-                return self.stats
-        with contextlib.suppress(Exception):
-            if self.ws is not None:
-                await _send(self.ws, {"type": "bye"})
-                await self.ws.close()
-        return self.stats
+    async def kill_connection(self) -> None:
+        """Drop the socket without a goodbye, as a crashed headset would."""
+        if self._player is not None:
+            self._player.abort()
 
-    async def _reconnect(self, deadline: float) -> bool:
-        delay = 0.1
-        for _ in range(self.reconnect_tries):
-            if time.monotonic() >= deadline:
-                return False
-            await asyncio.sleep(delay)
-            try:
-                await self._connect({"reconnect_token": self._reconnect_token})
-                self.stats.reconnects += 1
-                return True
-            except (OSError, ClientError, TimeoutError, websockets.WebSocketException):
-                delay = min(5.0, delay * 2)
-            if await self._room_gone():
-                return False
-        return False
-
-    async def _room_gone(self) -> bool:
+    async def room_gone(self) -> bool:
         """Ask the service (through the address joined, any process of a cluster) whether
         the room still exists; a closed or interrupted one ends the reconnecting."""
         try:
@@ -228,26 +188,54 @@ class Bot:
             return True
         return False
 
-    async def kill_connection(self) -> None:
-        """Drop the socket without a goodbye, as a crashed headset would."""
-        if self.ws is not None:
-            self.ws.transport.abort()
+    # -- the protocol, without I/O (clients.sim_client.connection drives it) ---------------
 
-    def stop(self) -> None:
-        self._stopping = True
+    def hello_frame(self, credentials: dict[str, str]) -> bytes:
+        """The first frame on a new connection: a seat token, or a reconnect token."""
+        return orjson.dumps({"type": "hello", "protocol": 1, **credentials})
 
-    async def _read(self, ws: ClientConnection) -> None:
-        async for raw in ws:
-            self.stats.messages_received += 1
-            if self.record:
-                self.frames.append(str(raw))
-            if isinstance(raw, str) and raw.startswith(WORLD_PREFIX):
-                # A bot has no avatars to draw: it reads one snapshot a second (who is
-                # there), not all thirty, so a load test measures the server, not its bots.
-                self._worlds_skipped = (self._worlds_skipped + 1) % WORLDS_READ_EVERY
-                if self._worlds_skipped:
-                    continue
-            self.handle(orjson.loads(raw))
+    def welcomed(self, msg: dict[str, Any]) -> None:
+        """The service's ``welcome``: the room's space (placed in it on the first one) and
+        the token to reconnect with."""
+        first = self.space is None
+        self.stats.connects += 1
+        self._reconnect_token = msg["reconnect_token"]
+        self.target_mode = msg["target_mode"]
+        if first:
+            self.space = PhysicalSpace.from_dict(msg["space"], buffer=msg["params"]["buffer"])
+            self._place(msg["params"]["buffer"])
+
+    @property
+    def reconnect_credentials(self) -> dict[str, str]:
+        return {"reconnect_token": self._reconnect_token}
+
+    def on_frame(self, raw: str | bytes) -> None:
+        """A frame received after the welcome."""
+        self.stats.messages_received += 1
+        if self.record:
+            self.frames.append(raw if isinstance(raw, str) else raw.decode())
+        prefix = WORLD_PREFIX if isinstance(raw, str) else WORLD_PREFIX_BYTES
+        if raw.startswith(prefix):  # type: ignore[arg-type]
+            # A bot has no avatars to draw: it reads one snapshot a second (who is there),
+            # not all thirty, so a load test measures the server, not its bots.
+            self._worlds_skipped = (self._worlds_skipped + 1) % WORLDS_READ_EVERY
+            if self._worlds_skipped:
+                return
+        self.handle(orjson.loads(raw))
+
+    def ping_frame(self, now: float) -> bytes:
+        return orjson.dumps({"type": "ping", "t": now, "rtt": self.rtt})
+
+    def bye_frame(self) -> bytes:
+        return orjson.dumps({"type": "bye"})
+
+    def _place(self, buffer: float) -> None:
+        """Start somewhere in the room with clearance, facing a random way."""
+        assert self.space is not None
+        start = random_start(self.rng, self.space.clearance(buffer), buffer + START_MARGIN)
+        self.walker = Walker(start, speed=self.speed)
+
+    # -- what the service says ----------------------------------------------------------
 
     def handle(self, msg: dict[str, Any]) -> None:
         kind = msg["type"]
@@ -292,23 +280,13 @@ class Bot:
         elif kind == "error":
             self.stats.errors[msg["code"]] += 1
 
-    async def _ping(self, ws: ClientConnection) -> None:
-        while True:
-            await _send(ws, {"type": "ping", "t": time.monotonic(), "rtt": self.rtt})
-            await asyncio.sleep(1.0)
-
-    async def _play(self, ws: ClientConnection, deadline: float) -> None:
-        period = 1.0 / self.rate
-        last = time.monotonic()
-        next_tick = last
-        while time.monotonic() < deadline and not self._stopping:
-            next_tick += period
-            await asyncio.sleep(max(0.0, next_tick - time.monotonic()))
-            now = time.monotonic()
-            dt, last = min(now - last, 0.25), now
-            await self._step(ws, dt, now)
-
-    async def _step(self, ws: ClientConnection, dt: float, now: float) -> None:
+    def tick(self, dt: float, now: float) -> list[bytes]:
+        """One step of ``dt`` seconds at time ``now``: walk (or turn toward the reset
+        heading), and the frames to send for it, in order: a new target where the bot
+        draws its own, the pose, and ``reset_done`` after the pose that faces the reset
+        heading (the server checks that pose). orjson writes them several times faster
+        than json, which matters at 90 poses a second for every bot of a load test."""
+        out = []
         w = self.walker
         done = False
         if self.reset is not None:
@@ -318,7 +296,9 @@ class Bot:
         else:
             if self.target is None and self.target_mode == "client":
                 self.target = random_turn_target(self.rng, *w.virtual)
-                await _send(ws, {"type": "target", "x": self.target[0], "y": self.target[1]})
+                out.append(
+                    orjson.dumps({"type": "target", "x": self.target[0], "y": self.target[1]})
+                )
             if self.target is not None and w.step(
                 self.target, dt, self.curvature, self.translation, self.rotation
             ):
@@ -326,27 +306,22 @@ class Bot:
         (px, py, ph), (vx, vy, vh) = w.physical, w.virtual
         ph, vh = math.remainder(ph, 2 * math.pi), math.remainder(vh, 2 * math.pi)
         self._seq += 1
-        await _send(
-            ws,
-            {
-                "type": "pose",
-                "seq": self._seq,
-                "t": now,
-                "physical": {"x": px, "y": py, "heading": ph},
-                "virtual": {"x": vx, "y": vy, "heading": vh},
-            },
+        out.append(
+            orjson.dumps(
+                {
+                    "type": "pose",
+                    "seq": self._seq,
+                    "t": now,
+                    "physical": {"x": px, "y": py, "heading": ph},
+                    "virtual": {"x": vx, "y": vy, "heading": vh},
+                }
+            )
         )
         self.stats.poses_sent += 1
         if done and self.reset is not None:
-            # After the pose that faces the reset heading: the server checks that pose.
             self.reset_reported = True
-            await _send(ws, {"type": "reset_done", "reset_id": self.reset["reset_id"]})
+            out.append(orjson.dumps({"type": "reset_done", "reset_id": self.reset["reset_id"]}))
         if self.record:
             rid = int(self.reset["reset_id"]) if self.reset is not None else None
             self.samples.append(Sample(now, px, py, vx, vy, rid))
-
-
-async def _send(ws: ClientConnection, message: dict[str, Any]) -> None:
-    """One message as a text frame; orjson writes it several times faster than json, which
-    matters at 90 poses a second for every bot of a load test."""
-    await ws.send(orjson.dumps(message), text=True)
+        return out

@@ -6,6 +6,7 @@ Loopback only: a load test is aimed at a server on this machine.
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import ipaddress
 import json
 import multiprocessing
@@ -13,7 +14,7 @@ import sys
 import time
 import urllib.parse
 from collections import Counter
-from collections.abc import Coroutine
+from collections.abc import Coroutine, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -83,23 +84,40 @@ async def run_rooms(
         for r, (rid, spaces) in enumerate(rooms)
         for i, sp in enumerate(spaces)
     ]
-    tasks = [asyncio.create_task(b.run(plan.duration)) for _, b in bots]
     start = time.monotonic()
-    while live and not all(t.done() for t in tasks):
-        await asyncio.sleep(1.0)
-        s = summarise(bots, time.monotonic() - start)
-        print(
-            f"\r{s['elapsed']:5.0f} s  connected {s['connected']:4d}  failed {s['failed']}  "
-            f"dropped {s['dropped']}  poses/s {s['poses_per_s']:8.0f}  "
-            f"ping p99 {s['ping_ms']['p99']:6.1f} ms  resets {s['resets']}",
-            end="",
-            file=sys.stderr,
-            flush=True,
-        )
-    await asyncio.gather(*tasks)
+    over = asyncio.Event()
+
+    async def play() -> None:
+        try:
+            await run_fleet([b for _, b in bots], plan.duration)
+        finally:
+            over.set()
+
+    async def report() -> None:
+        while live and not over.is_set():
+            with contextlib.suppress(TimeoutError):
+                await asyncio.wait_for(over.wait(), 1.0)
+            s = summarise(bots, time.monotonic() - start)
+            print(
+                f"\r{s['elapsed']:5.0f} s  connected {s['connected']:4d}  failed {s['failed']}  "
+                f"dropped {s['dropped']}  poses/s {s['poses_per_s']:8.0f}  "
+                f"ping p99 {s['ping_ms']['p99']:6.1f} ms  resets {s['resets']}",
+                end="",
+                file=sys.stderr,
+                flush=True,
+            )
+
+    await asyncio.gather(play(), report())
     if live:
         print(file=sys.stderr)
     return summarise(bots, time.monotonic() - start, raw=True)
+
+
+async def run_fleet(bots: Sequence[Bot], duration: float) -> None:
+    """Run every bot for ``duration`` seconds at once, each starting at its own share of
+    the period (the poses arrive spread out, as headsets' do)."""
+    n = max(1, len(bots))
+    await asyncio.gather(*(b.run(duration, offset=(i / n) / b.rate) for i, b in enumerate(bots)))
 
 
 def summarise(bots: list[tuple[str, Bot]], elapsed: float, raw: bool = False) -> dict[str, Any]:
@@ -119,9 +137,7 @@ def summarise(bots: list[tuple[str, Bot]], elapsed: float, raw: bool = False) ->
     out: dict[str, Any] = {
         "elapsed": elapsed,
         "bots": len(bots),
-        "connected": sum(
-            b.ws is not None and b.stats.connects > 0 and not b.stats.failed for _, b in bots
-        ),
+        "connected": sum(b.stats.connects > 0 and not b.stats.failed for _, b in bots),
         "failed": sum(b.stats.failed for _, b in bots),
         "dropped": sum(b.stats.drops for _, b in bots),
         "reconnected": sum(b.stats.reconnects for _, b in bots),

@@ -1,0 +1,276 @@
+"""A bot's connection and clock: the I/O shell around the protocol logic of
+:class:`clients.sim_client.bot.Bot`, which does no I/O of its own.
+
+Each connection is websockets' sans-I/O client protocol on a plain asyncio transport (any
+event loop's, uvloop's too), and each pose one timer callback on the loop: a load test's
+hundreds of bots then cost their process a fifth less per pose than three asyncio tasks
+a bot, a sleep per pose and websockets' asyncio ``send`` did (bench/bench_load.py prints
+the bots' share). Bots of a load test start at their own offsets within a period, so their
+poses arrive spread out, as headsets' do, not in bursts that would charge the server a
+queue the headsets never make.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import math
+import time
+from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING, cast
+
+import orjson
+from websockets.client import ClientProtocol
+from websockets.exceptions import InvalidHandshake, InvalidURI
+from websockets.frames import Frame, Opcode
+from websockets.http11 import Response
+from websockets.uri import parse_uri
+
+from clients.errors import ClientError, JoinRefusedError
+
+if TYPE_CHECKING:
+    from clients.sim_client.bot import Bot
+
+OPEN_TIMEOUT = 5.0  # s for the handshake and the welcome
+CLOSE_TIMEOUT = 2.0  # s the server has to close the connection after ours or its close
+MAX_MESSAGE = 1 << 20  # bytes, as websockets' own default
+PING_EVERY = 1.0  # s, as Bot.run pings
+
+# What joining or rejoining can meet: counted as a failed bot, not raised out of a run.
+JOIN_FAILURES = (OSError, ClientError, TimeoutError, InvalidHandshake, InvalidURI)
+
+
+class _Link(asyncio.Protocol):
+    """One bot's WebSocket: the handshake, ``hello`` and ``welcome``, then frames both ways."""
+
+    def __init__(self, bot: Bot, url: str, credentials: dict[str, str]) -> None:
+        loop = asyncio.get_running_loop()
+        self.bot = bot
+        self.ws = ClientProtocol(parse_uri(url), max_size=MAX_MESSAGE)
+        self.credentials = credentials
+        self.welcome: asyncio.Future[None] = loop.create_future()
+        self.lost: asyncio.Future[None] = loop.create_future()
+        self.transport: asyncio.Transport | None = None
+        self._welcomed = False
+        self._parts: list[bytes] = []
+        self._text = True
+
+    # -- asyncio's side ------------------------------------------------------------------
+
+    def connection_made(self, transport: asyncio.BaseTransport) -> None:
+        # A stream transport (uvloop's is one without deriving from asyncio's class).
+        self.transport = cast(asyncio.Transport, transport)
+        self.ws.send_request(self.ws.connect())
+        self._flush()
+
+    def data_received(self, data: bytes) -> None:
+        self.ws.receive_data(data)
+        self._events()
+        self._flush()
+
+    def eof_received(self) -> bool | None:
+        self.ws.receive_eof()
+        self._events()
+        self._flush()
+        return None  # asyncio closes the transport
+
+    def connection_lost(self, exc: Exception | None) -> None:
+        if not self.welcome.done():
+            self.welcome.set_exception(ConnectionError("closed before the welcome"))
+        if not self.lost.done():
+            self.lost.set_result(None)
+
+    # -- the bot's side ------------------------------------------------------------------
+
+    def send(self, frames: Sequence[bytes]) -> None:
+        """Text frames, written at once (nothing once the connection is going away)."""
+        if self.transport is None or self.transport.is_closing():
+            return
+        for frame in frames:
+            self.ws.send_text(frame)
+        self._flush()
+
+    def close(self) -> None:
+        """A normal close, then the TCP connection (the server's, or ours after a while)."""
+        with contextlib.suppress(Exception):  # already closing or closed: nothing to say
+            self.ws.send_close(1000)
+        self._flush()
+
+    def abort(self) -> None:
+        if self.transport is not None:
+            self.transport.abort()
+
+    # -- between the two -----------------------------------------------------------------
+
+    def _flush(self) -> None:
+        transport = self.transport
+        if transport is None:
+            return
+        for chunk in self.ws.data_to_send():
+            if chunk:
+                transport.write(chunk)
+            elif transport.can_write_eof():  # the protocol's end of the stream
+                transport.write_eof()
+        if self.ws.close_expected():
+            asyncio.get_running_loop().call_later(CLOSE_TIMEOUT, transport.close)
+
+    def _events(self) -> None:
+        for event in self.ws.events_received():
+            if isinstance(event, Response):
+                if self.ws.handshake_exc is not None:
+                    self._refused(self.ws.handshake_exc)
+                else:
+                    self.ws.send_text(self.bot.hello_frame(self.credentials))
+            elif isinstance(event, Frame):
+                self._frame(event)
+
+    def _frame(self, frame: Frame) -> None:
+        # Control frames (ping, pong, close) the protocol answers itself.
+        if frame.opcode in (Opcode.TEXT, Opcode.BINARY):
+            self._text = frame.opcode is Opcode.TEXT
+            self._parts = [bytes(frame.data)]
+        elif frame.opcode is Opcode.CONT:
+            self._parts.append(bytes(frame.data))
+        else:
+            return
+        if not frame.fin:
+            return
+        data = self._parts[0] if len(self._parts) == 1 else b"".join(self._parts)
+        self._parts = []
+        raw: str | bytes = data.decode() if self._text and self.bot.record else data
+        if self._welcomed:
+            self.bot.on_frame(raw)
+            return
+        if self.bot.record:
+            self.bot.frames.append(str(raw))
+        msg = orjson.loads(raw)
+        if msg.get("type") == "welcome":
+            self._welcomed = True
+            self.bot.welcomed(msg)
+            self.welcome.set_result(None)
+        elif msg.get("type") == "error":
+            self._refused(JoinRefusedError(msg["code"], msg["message"]))
+
+    def _refused(self, exc: Exception) -> None:
+        if not self.welcome.done():
+            self.welcome.set_exception(exc)
+        self.close()
+
+
+class Player:
+    """A bot's run: joined, then ticking on the loop's timer until its deadline, and
+    reconnected with its token after a drop (backing off, and asking the service whether
+    the room is gone)."""
+
+    def __init__(self, bot: Bot) -> None:
+        self.bot = bot
+        self.deadline = math.inf
+        self.period = 1.0 / bot.rate
+        self.link: _Link | None = None
+        self.next_tick = self.last = self.next_ping = 0.0
+        self.timer: asyncio.TimerHandle | None = None
+        self.ended: asyncio.TimerHandle | None = None
+
+    async def join(self) -> None:
+        seat = await self.bot.reserve_seat()
+        await self._connect({"seat_token": seat["seat_token"]})
+
+    async def play(self, duration: float, offset: float = 0.0) -> None:
+        """Play ``duration`` seconds from now, the first pose ``offset`` seconds in."""
+        bot = self.bot
+        now = time.monotonic()
+        self.deadline = now + duration
+        self.next_tick = self.last = self.next_ping = now + offset
+        while self.link is not None:
+            link = self.link
+            self._schedule()
+            self.ended = _call_at(self.deadline, self.finish)
+            await link.lost
+            self.ended.cancel()
+            self._stop_ticking()
+            if time.monotonic() >= self.deadline or bot.stopping:
+                return
+            bot.stats.drops += 1
+            if not await self._reconnect():
+                bot.stats.failed = True
+                return
+
+    def finish(self) -> None:
+        """Bye, and a normal close (the run ends when the connection has closed)."""
+        self._stop_ticking()
+        if self.link is not None:
+            self.link.send([self.bot.bye_frame()])
+            self.link.close()
+
+    def abort(self) -> None:
+        """Drop the connection without a word, as a crashed headset would."""
+        if self.link is not None:
+            self.link.abort()
+
+    async def _connect(self, credentials: dict[str, str]) -> None:
+        loop = asyncio.get_running_loop()
+        url = parse_uri(self.bot.ws_url)
+        link = _Link(self.bot, self.bot.ws_url, credentials)
+        transport, _ = await asyncio.wait_for(
+            loop.create_connection(lambda: link, url.host, url.port), OPEN_TIMEOUT
+        )
+        try:
+            await asyncio.wait_for(link.welcome, OPEN_TIMEOUT)
+        except BaseException:
+            transport.abort()
+            raise
+        self.link = link
+
+    async def _reconnect(self) -> bool:
+        delay = 0.1
+        for _ in range(self.bot.reconnect_tries):
+            if time.monotonic() >= self.deadline:
+                return False
+            await asyncio.sleep(delay)
+            try:
+                await self._connect(self.bot.reconnect_credentials)
+                self.bot.stats.reconnects += 1
+                return True
+            except JOIN_FAILURES:
+                delay = min(5.0, delay * 2)
+            if await self.bot.room_gone():
+                return False
+        return False
+
+    def _schedule(self) -> None:
+        now = time.monotonic()
+        if self.next_tick < now:  # back from a reconnect: the clock starts again
+            self.next_tick = self.last = now
+        self.timer = _call_at(self.next_tick, self._tick)
+
+    def _stop_ticking(self) -> None:
+        if self.timer is not None:
+            self.timer.cancel()
+            self.timer = None
+
+    def _tick(self) -> None:
+        link = self.link
+        now = time.monotonic()
+        if link is None or now >= self.deadline or self.bot.stopping:
+            return
+        dt, self.last = min(now - self.last, 0.25), now
+        try:
+            frames = self.bot.tick(dt, now)
+        except Exception as exc:  # counted, and played on after a reconnect
+            self.bot.stats.errors[f"client_{type(exc).__name__}"] += 1
+            link.abort()
+            return
+        if now >= self.next_ping:
+            frames.append(self.bot.ping_frame(now))
+            self.next_ping += PING_EVERY * math.ceil((now - self.next_ping) / PING_EVERY + 1e-9)
+        link.send(frames)
+        # A fixed rate: a late tick is followed at once by the next.
+        self.next_tick += self.period
+        self.timer = _call_at(self.next_tick, self._tick)
+
+
+def _call_at(when: float, callback: Callable[[], None]) -> asyncio.TimerHandle:
+    """``callback`` at ``time.monotonic()`` = ``when``, on the running loop's own clock
+    (asyncio's is that one; uvloop's is libuv's, a millisecond one)."""
+    loop = asyncio.get_running_loop()
+    return loop.call_at(loop.time() + (when - time.monotonic()), callback)
