@@ -16,8 +16,7 @@ from __future__ import annotations
 import asyncio
 import math
 import time
-from collections import Counter
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import orjson
@@ -25,6 +24,7 @@ import orjson
 from clients.errors import ClientError
 from clients.http import call, request
 from clients.sim_client.connection import JOIN_FAILURES, Player
+from clients.sim_client.stats import BotStats
 from rdw_core.space import PhysicalSpace
 from rdw_sim.seeding import np_random
 from rdw_sim.walker import Walker, random_start, random_turn_target
@@ -35,27 +35,6 @@ WORLDS_READ_EVERY = 30
 RESET_TURN_RATE = math.pi / 2  # 90 deg/s
 RESET_FACING = math.radians(1.0)
 START_MARGIN = 0.1  # m beyond the reset buffer
-
-
-@dataclass
-class BotStats:
-    poses_sent: int = 0
-    messages_received: int = 0
-    rtts: list[float] = field(default_factory=list)
-    resets: int = 0
-    resumes: int = 0
-    errors: Counter[str] = field(default_factory=Counter)
-    connects: int = 0
-    drops: int = 0
-    reconnects: int = 0
-    failed: bool = False
-    reset_received: dict[int, float] = field(default_factory=dict)  # reset_id -> monotonic
-    segments: list[int] = field(default_factory=list)
-    rotation_gains: list[float] = field(default_factory=list)  # from every gains message
-    peers_seen: set[str] = field(default_factory=set)  # other players in world snapshots
-    worlds: int = 0
-    room_gone: str | None = None  # why the room cannot be rejoined, as the service said
-    room_gone_at: float | None = None  # monotonic time the bot learnt it
 
 
 @dataclass

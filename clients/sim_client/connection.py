@@ -17,7 +17,7 @@ import contextlib
 import math
 import time
 from collections.abc import Callable, Sequence
-from typing import TYPE_CHECKING, cast
+from typing import Any, Protocol, cast
 
 import orjson
 from websockets.client import ClientProtocol
@@ -27,9 +27,7 @@ from websockets.http11 import Response
 from websockets.uri import parse_uri
 
 from clients.errors import ClientError, JoinRefusedError
-
-if TYPE_CHECKING:
-    from clients.sim_client.bot import Bot
+from clients.sim_client.stats import BotStats
 
 OPEN_TIMEOUT = 5.0  # s for the handshake and the welcome
 CLOSE_TIMEOUT = 2.0  # s the server has to close the connection after ours or its close
@@ -40,10 +38,35 @@ PING_EVERY = 1.0  # s, as Bot.run pings
 JOIN_FAILURES = (OSError, ClientError, TimeoutError, InvalidHandshake, InvalidURI)
 
 
+class Headset(Protocol):
+    """The protocol logic this shell drives (:class:`clients.sim_client.bot.Bot`'s)."""
+
+    rate: float
+    record: bool
+    frames: list[str]
+    reconnect_tries: int
+    stats: BotStats
+
+    @property
+    def ws_url(self) -> str: ...
+    @property
+    def stopping(self) -> bool: ...
+    @property
+    def reconnect_credentials(self) -> dict[str, str]: ...
+    def hello_frame(self, credentials: dict[str, str]) -> bytes: ...
+    def welcomed(self, msg: dict[str, Any]) -> None: ...
+    def on_frame(self, raw: str | bytes) -> None: ...
+    def tick(self, dt: float, now: float) -> list[bytes]: ...
+    def ping_frame(self, now: float) -> bytes: ...
+    def bye_frame(self) -> bytes: ...
+    async def reserve_seat(self) -> dict[str, Any]: ...
+    async def room_gone(self) -> bool: ...
+
+
 class _Link(asyncio.Protocol):
     """One bot's WebSocket: the handshake, ``hello`` and ``welcome``, then frames both ways."""
 
-    def __init__(self, bot: Bot, url: str, credentials: dict[str, str]) -> None:
+    def __init__(self, bot: Headset, url: str, credentials: dict[str, str]) -> None:
         loop = asyncio.get_running_loop()
         self.bot = bot
         self.ws = ClientProtocol(parse_uri(url), max_size=MAX_MESSAGE)
@@ -162,7 +185,7 @@ class Player:
     reconnected with its token after a drop (backing off, and asking the service whether
     the room is gone)."""
 
-    def __init__(self, bot: Bot) -> None:
+    def __init__(self, bot: Headset) -> None:
         self.bot = bot
         self.deadline = math.inf
         self.period = 1.0 / bot.rate
