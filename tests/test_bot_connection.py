@@ -7,15 +7,24 @@ failed."""
 from __future__ import annotations
 
 import asyncio
-from collections.abc import Coroutine
+import math
+import socket
+import threading
+import time
+from collections.abc import Awaitable, Callable, Coroutine
 from pathlib import Path
 from typing import Any, TypeVar
 
+import orjson
 import pytest
 import shapely
 import uvloop
+from websockets.frames import Frame, Opcode
+from websockets.http11 import Request
+from websockets.server import ServerProtocol
 
 from clients.sim_client.bot import Bot
+from clients.sim_client.connection import CLOSE_TIMEOUT, WRITE_BACKLOG, Player
 from clients.sim_client.load import run_fleet
 from tests.live_server import live_server
 from tests.test_schema import validate_server_frames
@@ -107,3 +116,218 @@ def test_a_bot_refused_at_the_door_is_counted_failed(tmp_path: Path) -> None:
     played = next(b for b in bots if not b.stats.failed)
     assert played.stats.poses_sent > 0 and played.stats.connects == 1
     assert next(b for b in bots if b.stats.failed).stats.poses_sent == 0
+
+
+# -- against a scripted server: the connection's own edge cases ----------------------------
+
+WELCOME = {
+    "type": "welcome", "reconnect_token": "tok", "target_mode": "client",
+    "space": {"boundary": [[0, 0], [5, 0], [5, 5], [0, 5]]}, "params": {"buffer": 0.3},
+}  # fmt: skip
+
+
+class ScriptedBot(Bot):
+    """A bot whose seat needs no HTTP API: it goes straight to ``url``."""
+
+    def __init__(self, url: str, **options: Any) -> None:
+        super().__init__("http://127.0.0.1:1", "rm_x", "sp_x", **options)
+        self._url = url
+
+    async def reserve_seat(self) -> dict[str, Any]:
+        self._ws_url = self._url
+        return {"seat_token": "seat"}
+
+    async def room_gone(self) -> bool:
+        return False
+
+
+class Peer:
+    """The server's end of one connection: websockets' sans-I/O server on asyncio streams."""
+
+    def __init__(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
+        self.reader, self.writer, self.ws = reader, writer, ServerProtocol()
+
+    def flush(self) -> None:
+        for chunk in self.ws.data_to_send():
+            if chunk:
+                self.writer.write(chunk)
+            elif self.writer.can_write_eof():
+                self.writer.write_eof()
+
+    async def welcome(self) -> None:
+        """Accept the handshake, read the hello, answer with a welcome."""
+        while True:
+            self.ws.receive_data(await self.reader.read(65536))
+            for event in self.ws.events_received():
+                if isinstance(event, Request):
+                    self.ws.send_response(self.ws.accept(event))
+                elif isinstance(event, Frame) and event.opcode is Opcode.TEXT:
+                    self.flush()
+                    self.ws.send_text(orjson.dumps(WELCOME))
+                    self.flush()
+                    return
+            self.flush()
+
+    async def drain(self) -> None:
+        """Read (answering pings and the close) until the bot's side ends."""
+        while data := await self.reader.read(65536):
+            self.ws.receive_data(data)
+            self.ws.events_received()
+            self.flush()
+        self.writer.close()
+
+
+async def scripted(
+    handler: Callable[[Peer], Awaitable[None]], rcvbuf: int = 0
+) -> tuple[asyncio.Server, str]:
+    sock = socket.socket()
+    if rcvbuf:
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, rcvbuf)
+    sock.bind(("127.0.0.1", 0))
+    sock.listen()
+    server = await asyncio.start_server(lambda r, w: handler(Peer(r, w)), sock=sock)
+    return server, f"ws://127.0.0.1:{sock.getsockname()[1]}/ws"
+
+
+async def plain(peer: Peer) -> None:
+    await peer.welcome()
+    await peer.drain()
+
+
+def callback_errors() -> list[dict[str, Any]]:
+    """The running loop's unhandled callback errors, collected from now on."""
+    seen: list[dict[str, Any]] = []
+    asyncio.get_running_loop().set_exception_handler(lambda _, context: seen.append(context))
+    return seen
+
+
+@pytest.mark.parametrize("loop", ["asyncio", "uvloop"])
+def test_a_run_ends_when_stopped_from_another_thread_or_before_it_began(loop: str) -> None:
+    async def scenario() -> tuple[float, float, list[Bot]]:
+        errors = callback_errors()
+        server, url = await scripted(plain)
+        bot, idle = ScriptedBot(url, rate=60.0), ScriptedBot(url, rate=60.0)
+        t0 = time.monotonic()
+        stopper = threading.Timer(0.5, bot.stop)  # a test thread, as the browser test's
+        stopper.start()
+        await asyncio.wait_for(bot.run(10.0), 5)
+        stopped = time.monotonic() - t0
+        idle.stop()
+        t0 = time.monotonic()
+        await asyncio.wait_for(idle.run(10.0), 5)
+        before = time.monotonic() - t0
+        server.close()
+        assert errors == []
+        return stopped, before, [bot, idle]
+
+    stopped, before, (bot, idle) = run_on(loop, scenario())
+    assert stopped < 2.0 and before < 1.0
+    assert bot.stats.poses_sent > 0 and idle.stats.poses_sent == 0
+    assert not bot.stats.failed and bot.stats.drops == 0 and idle.stats.drops == 0
+
+
+@pytest.mark.parametrize("loop", ["asyncio", "uvloop"])
+def test_a_close_from_the_server_mid_run_is_one_drop_then_a_reconnect(loop: str) -> None:
+    connections = 0
+
+    async def closes_the_first(peer: Peer) -> None:
+        nonlocal connections
+        connections += 1
+        await peer.welcome()
+        if connections == 1:
+            # The room's close frame, and the TCP connection closed a while later: the
+            # bot's ticks in between must neither raise nor send.
+            await asyncio.sleep(0.4)
+            peer.ws.send_close(1001, "going away")
+            peer.flush()
+            await asyncio.sleep(0.3)
+            peer.writer.close()
+            return
+        await peer.drain()
+
+    async def scenario() -> Bot:
+        errors = callback_errors()
+        server, url = await scripted(closes_the_first)
+        bot = ScriptedBot(url, rate=60.0)
+        await asyncio.wait_for(bot.run(2.0), 10)
+        server.close()
+        assert errors == []
+        return bot
+
+    bot = run_on(loop, scenario())
+    assert bot.stats.drops == 1 and bot.stats.reconnects == 1 and not bot.stats.failed
+    assert sum(bot.stats.errors.values()) == 0
+
+
+def test_a_server_that_stops_reading_does_not_hang_the_run() -> None:
+    async def scenario() -> tuple[Bot, float]:
+        over = asyncio.Event()
+
+        async def never_reads(peer: Peer) -> None:
+            await peer.welcome()
+            await over.wait()  # stalled, or half-open: never reads, never closes
+            peer.writer.close()
+
+        server, url = await scripted(never_reads, rcvbuf=4096)
+        bot = ScriptedBot(url, rate=60.0)
+        t0 = time.monotonic()
+        await asyncio.wait_for(bot.run(1.0), 15)
+        took = time.monotonic() - t0
+        over.set()
+        await asyncio.sleep(0.05)
+        server.close()
+        return bot, took
+
+    bot, took = run_on("uvloop", scenario())
+    # The close handshake gets no answer: the connection is dropped after its timeout.
+    assert took < 1.0 + CLOSE_TIMEOUT + 2.0
+    assert bot.stats.poses_sent > 0 and bot.stats.drops == 0
+
+
+def test_a_pose_waits_while_the_socket_has_not_taken_the_last_ones() -> None:
+    class Backlogged:
+        """A link whose socket has taken nothing for a while."""
+
+        def __init__(self) -> None:
+            self.open = True
+            self.backlog = WRITE_BACKLOG + 1
+            self.heard_at = math.inf
+            self.sent: list[bytes] = []
+
+        def send(self, frames: list[bytes]) -> bool:
+            self.sent += frames
+            return True
+
+    async def scenario() -> tuple[Bot, Backlogged]:
+        bot = ScriptedBot("ws://127.0.0.1:1/ws", rate=100.0)
+        bot.target_mode = "server"
+        player, link = Player(bot), Backlogged()
+        player.link = link  # type: ignore[assignment]
+        player.deadline = time.monotonic() + 10
+        player.next_tick = player.last = player.next_ping = time.monotonic()
+        player._tick()
+        player._tick()
+        waited = (len(link.sent), bot.stats.poses_sent)
+        link.backlog = 0
+        player._tick()
+        player._stop_ticking()
+        assert waited == (0, 0)
+        return bot, link
+
+    bot, link = asyncio.run(scenario())
+    assert bot.stats.poses_sent == 1 and len(link.sent) == 2  # a pose and a ping
+
+
+def test_a_run_that_ends_on_time_is_never_counted_a_drop_on_uvloop() -> None:
+    # uvloop's timers run on a millisecond clock, up to a millisecond early: a run's end
+    # must not be read off the clock again once its close handshake is done.
+    async def scenario() -> list[Bot]:
+        server, url = await scripted(plain)
+        bots: list[Bot] = [ScriptedBot(url, rate=60.0) for _ in range(60)]
+        await asyncio.wait_for(asyncio.gather(*(b.run(0.3) for b in bots)), 20)
+        server.close()
+        return bots
+
+    bots = run_on("uvloop", scenario())
+    assert [b.stats.drops for b in bots] == [0] * 60
+    assert not any(b.stats.failed for b in bots)

@@ -140,10 +140,10 @@ class Bot:
         return self._stopping
 
     def stop(self) -> None:
-        """End the run now: bye, and the connection closed."""
+        """End the run now: bye, and the connection closed (from any thread)."""
         self._stopping = True
         if self._player is not None:
-            self._player.finish()
+            self._player.finish_soon()
 
     async def kill_connection(self) -> None:
         """Drop the socket without a goodbye, as a crashed headset would."""

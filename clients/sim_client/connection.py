@@ -15,6 +15,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import math
+import ssl
 import time
 from collections.abc import Callable, Sequence
 from typing import Any, Protocol, cast
@@ -24,6 +25,7 @@ from websockets.client import ClientProtocol
 from websockets.exceptions import InvalidHandshake, InvalidURI
 from websockets.frames import Frame, Opcode
 from websockets.http11 import Response
+from websockets.protocol import State
 from websockets.uri import parse_uri
 
 from clients.errors import ClientError, JoinRefusedError
@@ -32,7 +34,13 @@ from clients.sim_client.stats import BotStats
 OPEN_TIMEOUT = 5.0  # s for the handshake and the welcome
 CLOSE_TIMEOUT = 2.0  # s the server has to close the connection after ours or its close
 MAX_MESSAGE = 1 << 20  # bytes, as websockets' own default
-PING_EVERY = 1.0  # s, as Bot.run pings
+PING_EVERY = 1.0  # s between the protocol's pings, which the service answers at once
+# A connection that has said nothing for this long (no pong to a ping a second) is dead,
+# as websockets' own keepalive (20 s ping interval and timeout) would find it.
+SILENT_FOR = 20.0  # s
+# A pose is not written while this much is still unsent: the bot waits for its socket, as
+# ``await send`` waited, rather than counting poses the kernel never took.
+WRITE_BACKLOG = 64 * 1024  # bytes
 
 # What joining or rejoining can meet: counted as a failed bot, not raised out of a run.
 JOIN_FAILURES = (OSError, ClientError, TimeoutError, InvalidHandshake, InvalidURI)
@@ -77,6 +85,11 @@ class _Link(asyncio.Protocol):
         self._welcomed = False
         self._parts: list[bytes] = []
         self._text = True
+        self._closing_timer = False
+        self.heard_at = time.monotonic()  # when the service last said anything
+        # Read, so that a failed join nobody awaits any more never warns (a cancelled
+        # connect can fail it after the caller has gone).
+        self.welcome.add_done_callback(lambda f: f.cancelled() or f.exception())
 
     # -- asyncio's side ------------------------------------------------------------------
 
@@ -87,8 +100,14 @@ class _Link(asyncio.Protocol):
         self._flush()
 
     def data_received(self, data: bytes) -> None:
+        self.heard_at = time.monotonic()
         self.ws.receive_data(data)
-        self._events()
+        try:
+            self._events()
+        except Exception as exc:  # a frame the bot could not take: counted, then dropped
+            self.bot.stats.errors[f"client_{type(exc).__name__}"] += 1
+            self.abort()
+            return
         self._flush()
 
     def eof_received(self) -> bool | None:
@@ -105,13 +124,31 @@ class _Link(asyncio.Protocol):
 
     # -- the bot's side ------------------------------------------------------------------
 
-    def send(self, frames: Sequence[bytes]) -> None:
-        """Text frames, written at once (nothing once the connection is going away)."""
-        if self.transport is None or self.transport.is_closing():
-            return
+    @property
+    def open(self) -> bool:
+        """Frames can be sent: welcomed, and no close begun by either side."""
+        transport = self.transport
+        return (
+            self._welcomed
+            and self.ws.state is State.OPEN
+            and transport is not None
+            and not transport.is_closing()
+        )
+
+    @property
+    def backlog(self) -> int:
+        """Bytes written and not yet taken by the socket."""
+        return self.transport.get_write_buffer_size() if self.transport is not None else 0
+
+    def send(self, frames: Sequence[bytes]) -> bool:
+        """Text frames, written at once; False (nothing sent) once the connection is not
+        :attr:`open`."""
+        if not self.open:
+            return False
         for frame in frames:
             self.ws.send_text(frame)
         self._flush()
+        return True
 
     def close(self) -> None:
         """A normal close, then the TCP connection (the server's, or ours after a while)."""
@@ -127,15 +164,18 @@ class _Link(asyncio.Protocol):
 
     def _flush(self) -> None:
         transport = self.transport
-        if transport is None:
-            return
+        if transport is None or transport.is_closing():
+            return  # not connected yet, or gone: nothing can be written
         for chunk in self.ws.data_to_send():
             if chunk:
                 transport.write(chunk)
             elif transport.can_write_eof():  # the protocol's end of the stream
                 transport.write_eof()
-        if self.ws.close_expected():
-            asyncio.get_running_loop().call_later(CLOSE_TIMEOUT, transport.close)
+        if self.ws.close_expected() and not self._closing_timer:
+            # The server closes the TCP connection after the close handshake; if it does
+            # not, it is dropped (not closed, which would wait for a stalled peer to read).
+            self._closing_timer = True
+            asyncio.get_running_loop().call_later(CLOSE_TIMEOUT, transport.abort)
 
     def _events(self) -> None:
         for event in self.ws.events_received():
@@ -192,7 +232,11 @@ class Player:
         self.link: _Link | None = None
         self.next_tick = self.last = self.next_ping = 0.0
         self.timer: asyncio.TimerHandle | None = None
-        self.ended: asyncio.TimerHandle | None = None
+        self.loop: asyncio.AbstractEventLoop | None = None
+        # Set once the run is to end (its deadline, or stop()): a connection that closes
+        # after it is the end, not a drop, whatever the clock says (uvloop's timers run a
+        # millisecond early).
+        self.finished = False
 
     async def join(self) -> None:
         seat = await self.bot.reserve_seat()
@@ -201,29 +245,46 @@ class Player:
     async def play(self, duration: float, offset: float = 0.0) -> None:
         """Play ``duration`` seconds from now, the first pose ``offset`` seconds in."""
         bot = self.bot
+        self.loop = asyncio.get_running_loop()
         now = time.monotonic()
         self.deadline = now + duration
         self.next_tick = self.last = self.next_ping = now + offset
-        while self.link is not None:
-            link = self.link
-            self._schedule()
-            self.ended = _call_at(self.deadline, self.finish)
-            await link.lost
-            self.ended.cancel()
+        ended = _call_at(self.deadline, self.finish)
+        try:
+            while self.link is not None:
+                link = self.link
+                if self.finished or bot.stopping:
+                    self.finish()  # stopped before the run, or while it reconnected
+                else:
+                    self._schedule()
+                await link.lost
+                self._stop_ticking()
+                if self.finished or bot.stopping:
+                    return
+                bot.stats.drops += 1
+                if not await self._reconnect():
+                    if not (self.finished or bot.stopping):  # stopping while away is no failure
+                        bot.stats.failed = True
+                    return
+        finally:
+            ended.cancel()
             self._stop_ticking()
-            if time.monotonic() >= self.deadline or bot.stopping:
-                return
-            bot.stats.drops += 1
-            if not await self._reconnect():
-                bot.stats.failed = True
-                return
+            if self.link is not None and not self.link.lost.done():
+                self.link.abort()  # cancelled: nothing left behind
 
     def finish(self) -> None:
         """Bye, and a normal close (the run ends when the connection has closed)."""
+        self.finished = True
         self._stop_ticking()
         if self.link is not None:
             self.link.send([self.bot.bye_frame()])
             self.link.close()
+
+    def finish_soon(self) -> None:
+        """:meth:`finish`, from any thread, on the loop the run plays on (if it plays)."""
+        loop = self.loop
+        if loop is not None and not loop.is_closed():
+            loop.call_soon_threadsafe(self.finish)
 
     def abort(self) -> None:
         """Drop the connection without a word, as a crashed headset would."""
@@ -234,8 +295,9 @@ class Player:
         loop = asyncio.get_running_loop()
         url = parse_uri(self.bot.ws_url)
         link = _Link(self.bot, self.bot.ws_url, credentials)
+        tls = ssl.create_default_context() if url.secure else None
         transport, _ = await asyncio.wait_for(
-            loop.create_connection(lambda: link, url.host, url.port), OPEN_TIMEOUT
+            loop.create_connection(lambda: link, url.host, url.port, ssl=tls), OPEN_TIMEOUT
         )
         try:
             await asyncio.wait_for(link.welcome, OPEN_TIMEOUT)
@@ -247,7 +309,7 @@ class Player:
     async def _reconnect(self) -> bool:
         delay = 0.1
         for _ in range(self.bot.reconnect_tries):
-            if time.monotonic() >= self.deadline:
+            if time.monotonic() >= self.deadline or self.finished or self.bot.stopping:
                 return False
             await asyncio.sleep(delay)
             try:
@@ -274,7 +336,16 @@ class Player:
     def _tick(self) -> None:
         link = self.link
         now = time.monotonic()
-        if link is None or now >= self.deadline or self.bot.stopping:
+        if link is None or self.finished or now >= self.deadline or not link.open:
+            return  # the run or the connection is ending: the run's loop takes it on
+        if now - link.heard_at > SILENT_FOR:
+            link.abort()  # a dead peer: dropped, and reconnected
+            return
+        self.next_tick += self.period
+        if link.backlog > WRITE_BACKLOG:
+            # The socket has not taken the last frames: this pose waits (the walker with
+            # it), as ``await send`` would have; the next tick's dt covers the time.
+            self.timer = _call_at(self.next_tick, self._tick)
             return
         dt, self.last = min(now - self.last, 0.25), now
         try:
@@ -288,7 +359,6 @@ class Player:
             self.next_ping += PING_EVERY * math.ceil((now - self.next_ping) / PING_EVERY + 1e-9)
         link.send(frames)
         # A fixed rate: a late tick is followed at once by the next.
-        self.next_tick += self.period
         self.timer = _call_at(self.next_tick, self._tick)
 
 
