@@ -248,7 +248,10 @@ class Player:
         self.loop = asyncio.get_running_loop()
         now = time.monotonic()
         self.deadline = now + duration
-        self.next_tick = self.last = self.next_ping = now + offset
+        self.next_tick = self.last = now + offset
+        # The first ping a second in: the first second of a load test is its joins (seats,
+        # handshakes, rooms starting), whose latency is not the poses' that the pings time.
+        self.next_ping = self.next_tick + PING_EVERY
         ended = _call_at(self.deadline, self.finish)
         try:
             while self.link is not None:
