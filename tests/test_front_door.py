@@ -29,7 +29,7 @@ def test_serve_starts_answers_and_shuts_down(tmp_path: Path) -> None:
         stderr=subprocess.STDOUT,
     )
     try:
-        deadline = time.monotonic() + 20
+        deadline = time.monotonic() + 60  # a busy machine, a cold cache: only a failure waits
         while True:
             try:
                 with urllib.request.urlopen(f"http://127.0.0.1:{port}/healthz", timeout=1) as r:
@@ -59,7 +59,7 @@ def test_serve_logs_one_json_line_per_room_event(tmp_path: Path) -> None:
     cmd = [sys.executable, "-m", "fairwalk", "serve", "--port", str(port), "--log-format", "json"]
     proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     try:
-        deadline = time.monotonic() + 20
+        deadline = time.monotonic() + 60  # a busy machine, a cold cache: only a failure waits
         while True:
             try:
                 req = urllib.request.Request(
