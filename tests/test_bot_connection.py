@@ -17,7 +17,6 @@ from typing import Any, TypeVar
 
 import orjson
 import pytest
-import shapely
 import uvloop
 from websockets.frames import Frame, Opcode
 from websockets.http11 import Request
@@ -27,7 +26,6 @@ from clients.sim_client.bot import Bot
 from clients.sim_client.connection import CLOSE_TIMEOUT, WRITE_BACKLOG, Player
 from clients.sim_client.load import run_fleet
 from tests.live_server import live_server
-from tests.test_schema import validate_server_frames
 from tests.wsclient import new_room, new_space
 
 ROOMS = [(2.2, 2.2), (5.0, 5.0), (4.0, 3.0)]  # the small room makes resets happen
@@ -50,7 +48,7 @@ def test_a_fleet_plays_fairly_keeps_its_rate_and_survives_a_drop(tmp_path: Path,
         async def scenario() -> list[Bot]:
             spaces = [await new_space(server.http, w, d) for w, d in ROOMS]
             room = await new_room(server.http, max_players=3)
-            bots = [Bot(server.http, room, sp, name=f"bot{i}", rate=RATE, seed=i, record=True)
+            bots = [Bot(server.http, room, sp, name=f"bot{i}", rate=RATE, seed=i)
                     for i, sp in enumerate(spaces)]  # fmt: skip
 
             async def drop_mid_reset() -> None:
@@ -66,30 +64,17 @@ def test_a_fleet_plays_fairly_keeps_its_rate_and_survives_a_drop(tmp_path: Path,
 
         bots = run_on(loop, scenario())
 
-    for bot in bots:
-        st = bot.stats
-        assert not st.failed
-        assert sum(st.errors.values()) == 0, st.errors
-        assert bot.space is not None
-        room = bot.space.walkable
-        assert [s for s in bot.samples if not room.covers(shapely.Point(s.px, s.py))] == []
-        # Frozen in the world between a reset and its resume.
-        by_reset: dict[int, set[tuple[float, float]]] = {}
-        for s in bot.samples:
-            if s.reset_id is not None:
-                by_reset.setdefault(s.reset_id, set()).add((s.vx, s.vy))
-        assert all(len(v) == 1 for v in by_reset.values())
-        # A ping a second, each answered.
-        assert len(st.rtts) >= DURATION - 2
+    # (What every bot sees of the room, its walls and the schema, test_closed_loop checks
+    # on Bot.run, which this shell runs too.) No errors, a ping a second, each answered.
+    for b in bots:
+        assert not b.stats.failed and sum(b.stats.errors.values()) == 0, b.stats.errors
+        assert len(b.stats.rtts) >= DURATION - 2
     # The two bots that never dropped sent at their rate (a tenth lost to a busy machine at
     # most); the one that dropped lost its reconnect's back-off.
     for b in (bots[0], bots[2]):
         assert b.stats.poses_sent >= 0.9 * RATE * DURATION, b.stats.poses_sent
         assert b.stats.drops == 0 and b.stats.reconnects == 0
     assert bots[1].stats.drops == 1 and bots[1].stats.reconnects == 1
-    # Every frame the server sent validates against the published schema.
-    seen = set().union(*(validate_server_frames(b.frames) for b in bots))
-    assert {"welcome", "world", "reset", "resume", "gains", "pong"} <= seen
     ids_all = {b.player_id for b in bots}
     for b in bots:
         assert b.stats.peers_seen == ids_all - {b.player_id}

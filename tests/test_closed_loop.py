@@ -25,7 +25,9 @@ def test_bots_in_three_rooms_play_fairly_and_survive_a_drop(tmp_path: Path) -> N
                     for i, sp in enumerate(spaces)]  # fmt: skip
             for b in bots:
                 await b.join()
-            runs = [asyncio.create_task(b.run(7.0)) for b in bots]
+            # The second reset comes 5.3-5.8 s in on an idle machine: 9.5 s leave it room on a
+            # loaded one (a clean clone's suite once saw only the first in 7 s).
+            runs = [asyncio.create_task(b.run(9.5)) for b in bots]
 
             async def drop_mid_reset() -> None:
                 await asyncio.sleep(2.0)
