@@ -7,6 +7,7 @@ failed."""
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import math
 import socket
 import threading
@@ -316,3 +317,57 @@ def test_a_run_that_ends_on_time_is_never_counted_a_drop_on_uvloop() -> None:
     bots = run_on("uvloop", scenario())
     assert [b.stats.drops for b in bots] == [0] * 60
     assert not any(b.stats.failed for b in bots)
+
+
+@pytest.mark.parametrize("stop_at", [None, 0.8])
+def test_a_reconnect_under_way_gives_up_at_the_deadline_or_a_stop(stop_at: float | None) -> None:
+    async def scenario() -> tuple[Bot, float, int]:
+        connections = 0
+        over = asyncio.Event()
+
+        async def drops_then_never_answers(peer: Peer) -> None:
+            nonlocal connections
+            connections += 1
+            if connections == 1:
+                await peer.welcome()
+                await asyncio.sleep(0.5)
+                peer.writer.transport.abort()  # a drop half a second in
+                return
+            await over.wait()  # accepts TCP, never answers the handshake
+            peer.writer.close()
+
+        server, url = await scripted(drops_then_never_answers)
+        bot = ScriptedBot(url, rate=60.0)
+        if stop_at is not None:
+            threading.Timer(stop_at, bot.stop).start()
+        t0 = time.monotonic()
+        await asyncio.wait_for(bot.run(1.0 if stop_at is None else 30.0), 20)
+        took = time.monotonic() - t0
+        over.set()
+        await asyncio.sleep(0.1)
+        server.close()
+        return bot, took, connections
+
+    bot, took, connections = run_on("uvloop", scenario())
+    # The deadline at 1 s, or the stop at 0.8 s, ends the run, not the connect's timeout.
+    assert took < 1.5, took
+    assert bot.stats.drops == 1 and not bot.stats.failed and connections == 2
+
+
+def test_a_cancelled_run_leaves_no_connection_behind() -> None:
+    async def scenario() -> tuple[Player, bool]:
+        server, url = await scripted(plain)
+        bot = ScriptedBot(url, rate=60.0)
+        await bot.join()
+        player = bot._player
+        assert player is not None and player.link is not None
+        with contextlib.suppress(TimeoutError):
+            await asyncio.wait_for(bot.run(30.0), 0.5)  # a caller that gives up
+        transport = player.link.transport
+        gone = transport is None or transport.is_closing()
+        await asyncio.sleep(0.1)
+        server.close()
+        return player, gone
+
+    player, gone = run_on("uvloop", scenario())
+    assert gone and player.timer is None

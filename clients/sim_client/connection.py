@@ -14,10 +14,11 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import functools
 import math
 import ssl
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Coroutine, Sequence
 from typing import Any, Protocol, cast
 
 import orjson
@@ -114,7 +115,10 @@ class _Link(asyncio.Protocol):
         self.ws.receive_eof()
         self._events()
         self._flush()
-        return None  # asyncio closes the transport
+        # asyncio closes the transport, which waits for unsent bytes: a peer that has
+        # stopped reading would hold it (and the run) open for ever.
+        self._drop_later()
+        return None
 
     def connection_lost(self, exc: Exception | None) -> None:
         if not self.welcome.done():
@@ -151,10 +155,12 @@ class _Link(asyncio.Protocol):
         return True
 
     def close(self) -> None:
-        """A normal close, then the TCP connection (the server's, or ours after a while)."""
+        """A normal close, then the TCP connection (the server's, or dropped after a while
+        whatever state it is in)."""
         with contextlib.suppress(Exception):  # already closing or closed: nothing to say
             self.ws.send_close(1000)
         self._flush()
+        self._drop_later()
 
     def abort(self) -> None:
         if self.transport is not None:
@@ -171,11 +177,16 @@ class _Link(asyncio.Protocol):
                 transport.write(chunk)
             elif transport.can_write_eof():  # the protocol's end of the stream
                 transport.write_eof()
-        if self.ws.close_expected() and not self._closing_timer:
-            # The server closes the TCP connection after the close handshake; if it does
-            # not, it is dropped (not closed, which would wait for a stalled peer to read).
+        if self.ws.close_expected():
+            self._drop_later()
+
+    def _drop_later(self) -> None:
+        """The server closes the TCP connection after the close handshake; if it has not
+        within :data:`CLOSE_TIMEOUT`, it is dropped (not closed, which would wait for a
+        stalled peer to read). Once per connection; harmless once it has closed."""
+        if self.transport is not None and not self._closing_timer:
             self._closing_timer = True
-            asyncio.get_running_loop().call_later(CLOSE_TIMEOUT, transport.abort)
+            asyncio.get_running_loop().call_later(CLOSE_TIMEOUT, self.transport.abort)
 
     def _events(self) -> None:
         for event in self.ws.events_received():
@@ -235,8 +246,9 @@ class Player:
         self.loop: asyncio.AbstractEventLoop | None = None
         # Set once the run is to end (its deadline, or stop()): a connection that closes
         # after it is the end, not a drop, whatever the clock says (uvloop's timers run a
-        # millisecond early).
+        # millisecond early); a reconnect under way gives up at once.
         self.finished = False
+        self._over: asyncio.Event | None = None
 
     async def join(self) -> None:
         seat = await self.bot.reserve_seat()
@@ -246,6 +258,7 @@ class Player:
         """Play ``duration`` seconds from now, the first pose ``offset`` seconds in."""
         bot = self.bot
         self.loop = asyncio.get_running_loop()
+        self.finished, self._over = False, asyncio.Event()
         now = time.monotonic()
         self.deadline = now + duration
         self.next_tick = self.last = now + offset
@@ -272,12 +285,14 @@ class Player:
         finally:
             ended.cancel()
             self._stop_ticking()
-            if self.link is not None and not self.link.lost.done():
-                self.link.abort()  # cancelled: nothing left behind
+            if self.link is not None:
+                self.link.abort()  # cancelled, say: no connection left behind (else a no-op)
 
     def finish(self) -> None:
         """Bye, and a normal close (the run ends when the connection has closed)."""
         self.finished = True
+        if self._over is not None:
+            self._over.set()
         self._stop_ticking()
         if self.link is not None:
             self.link.send([self.bot.bye_frame()])
@@ -286,8 +301,9 @@ class Player:
     def finish_soon(self) -> None:
         """:meth:`finish`, from any thread, on the loop the run plays on (if it plays)."""
         loop = self.loop
-        if loop is not None and not loop.is_closed():
-            loop.call_soon_threadsafe(self.finish)
+        if loop is not None:
+            with contextlib.suppress(RuntimeError):  # the loop closed meanwhile: run over
+                loop.call_soon_threadsafe(self.finish)
 
     def abort(self) -> None:
         """Drop the connection without a word, as a crashed headset would."""
@@ -298,7 +314,7 @@ class Player:
         loop = asyncio.get_running_loop()
         url = parse_uri(self.bot.ws_url)
         link = _Link(self.bot, self.bot.ws_url, credentials)
-        tls = ssl.create_default_context() if url.secure else None
+        tls = _tls() if url.secure else None
         transport, _ = await asyncio.wait_for(
             loop.create_connection(lambda: link, url.host, url.port, ssl=tls), OPEN_TIMEOUT
         )
@@ -314,15 +330,36 @@ class Player:
         for _ in range(self.bot.reconnect_tries):
             if time.monotonic() >= self.deadline or self.finished or self.bot.stopping:
                 return False
-            await asyncio.sleep(delay)
+            if not await self._unless_over(asyncio.sleep(delay)):
+                return False
             try:
-                await self._connect(self.bot.reconnect_credentials)
+                if not await self._unless_over(self._connect(self.bot.reconnect_credentials)):
+                    return False
                 self.bot.stats.reconnects += 1
                 return True
             except JOIN_FAILURES:
                 delay = min(5.0, delay * 2)
             if await self.bot.room_gone():
                 return False
+        return False
+
+    async def _unless_over(self, step: Coroutine[Any, Any, None]) -> bool:
+        """Run ``step`` unless the run ends first (its deadline, or stop()): then it is
+        cancelled and this gives False. Its exceptions are raised."""
+        over = self._over
+        assert over is not None
+        task = asyncio.ensure_future(step)
+        ending = asyncio.ensure_future(over.wait())
+        try:
+            await asyncio.wait({task, ending}, return_when=asyncio.FIRST_COMPLETED)
+        finally:
+            ending.cancel()
+        if task.done():
+            task.result()
+            return True
+        task.cancel()
+        with contextlib.suppress(asyncio.CancelledError, *JOIN_FAILURES):
+            await task
         return False
 
     def _schedule(self) -> None:
@@ -370,3 +407,10 @@ def _call_at(when: float, callback: Callable[[], None]) -> asyncio.TimerHandle:
     (asyncio's is that one; uvloop's is libuv's, a millisecond one)."""
     loop = asyncio.get_running_loop()
     return loop.call_at(loop.time() + (when - time.monotonic()), callback)
+
+
+@functools.cache
+def _tls() -> ssl.SSLContext:
+    """One client context for every ``wss://`` connection: loading the CA bundle took
+    tens of milliseconds of the loop each time."""
+    return ssl.create_default_context()
