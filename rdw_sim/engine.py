@@ -116,7 +116,9 @@ class Simulation:
         moving = _walk(b, m, k)
         due, maybe = k.reset_rule(b.px, b.py, b.ph, moving, *self.rules.arrays, self.rules.buffer)
         if maybe:
-            _start_common_resets(b, m, _undecided_resolved(b, due, k.UNDECIDED), k, self.rules)
+            _start_common_resets(
+                b, m, _undecided_resolved(b, due, k.UNDECIDED, b.px, b.py), k, self.rules
+            )
         over, resumed = k.turn_in_place(
             b.ph, b.reset_heading, b.phase, b.in_reset, b.config.turn_rate * b.config.dt
         )
@@ -197,11 +199,14 @@ def _rotation_gain(b: Batch, g: float) -> float:
     return float(np.clip(g, b.params.gain_r_min, b.params.gain_r_max))
 
 
-def _undecided_resolved(b: Batch, due: npt.NDArray[np.int8], undecided: int) -> BoolArray:
-    """The reset rule's answers with each UNDECIDED one decided: the point lies within
-    rounding of an edge's line, and shapely's exact predicate says whether it is inside."""
+def _undecided_resolved(
+    b: Batch, due: npt.NDArray[np.int8], undecided: int, x: FloatArray, y: FloatArray
+) -> BoolArray:
+    """The reset rule's answers for points ``(x, y)`` (rows of users, user ``j`` in slot
+    ``j``'s room) with each UNDECIDED one decided: the point lies within rounding of an
+    edge's line, and shapely's exact predicate says whether it is inside."""
     for t, j in zip(*np.nonzero(due == undecided), strict=True):
-        due[t, j] = not b.geo.clearances[j].inside(float(b.px[t, j]), float(b.py[t, j]))
+        due[t, j] = not b.geo.clearances[j].inside(float(x[t, j]), float(y[t, j]))
     return np.asarray(due, dtype=bool)
 
 
@@ -242,17 +247,15 @@ def _turn_where_not_due(b: Batch, ts: IndexArray, kernel: ModuleType, rules: Slo
     heads = b.reset_heading[ts]
     # The reset rule's own loop, as every step asks it (a numpy pass over every edge cost
     # a fifth of a steering method's whole trial).
+    px, py = b.px[ts], b.py[ts]
     everyone = np.ones(heads.shape, dtype=np.bool_)
-    codes, count = kernel.reset_rule(
-        b.px[ts], b.py[ts], heads, everyone, *rules.arrays, rules.buffer
-    )
+    codes, count = kernel.reset_rule(px, py, heads, everyone, *rules.arrays, rules.buffer)
     if not count:
         return
-    for i, j in zip(*np.nonzero(codes), strict=True):
+    due = _undecided_resolved(b, codes, kernel.UNDECIDED, px, py)
+    for i, j in zip(*np.nonzero(due), strict=True):
         t = int(ts[i])
-        x, y = float(b.px[t, j]), float(b.py[t, j])
-        if codes[i, j] == kernel.UNDECIDED and b.geo.clearances[j].inside(x, y):
-            continue  # within rounding of an edge's line, and inside: not due
+        x, y = float(px[i, j]), float(py[i, j])
         b.reset_heading[t, j] = b.geo.clearances[j].heading_not_due(x, y, float(heads[i, j]))
         b.next_kappa[t, j] = 0.0
         b.next_gain[t, j] = 1.0
