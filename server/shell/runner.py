@@ -11,16 +11,19 @@ from fastapi import FastAPI
 from rdw_core import libm
 from server.shell.app import create_app
 from server.shell.settings import Settings
+from server.shell.websocket_protocol import GuardedWebSocketProtocol
 
 
 def uvicorn_options(settings: Settings) -> dict[str, Any]:
-    """uvicorn settings the service needs: deflate off, heartbeats, a frame cap."""
+    """uvicorn settings the service needs: deflate off, heartbeats, a frame cap, a guarded
+    WebSocket protocol."""
     return {
         "host": settings.host,
         "port": settings.port,
         "loop": "auto",  # uvloop where it is installed (a dependency but on Windows)
         "http": "auto",  # httptools, likewise
-        "ws": "websockets-sansio",
+        # uvicorn's websockets-sansio, guarded against a peer that sends but never reads.
+        "ws": GuardedWebSocketProtocol,
         "ws_per_message_deflate": False,
         # The service itself answers over-long frames with an error; this is the hard cap.
         "ws_max_size": 4 * settings.max_frame,
