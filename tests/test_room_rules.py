@@ -158,6 +158,22 @@ def test_a_refused_pose_at_a_wall_still_starts_a_reset() -> None:
     assert h.room.reset is not None  # too fast to count, but a wall is a wall
 
 
+def test_a_lunge_to_a_wall_carries_no_virtual_teleport() -> None:
+    for virtual, kept in [((9000.0, 9000.0), True), ((0.9, 0.0), False)]:
+        h = Harness()
+        h.join("a", small_table())
+        h.join("b", large_table())
+        h.pose("b", (4.0, 4.0, 0.0), (0.0, 0.0, 0.0))
+        h.pose("a", (2.0, 1.5, 0.0), (0.0, 0.0, 0.0))
+        h.now += 0.02
+        h.pose("a", (2.75, 1.5, 0.0), (*virtual, 0.0))  # the lunge, with a virtual jump
+        assert h.room.reset is not None  # the wall is believed
+        a = h.room.players["a"]
+        # A virtual step the lunge could make is taken; a jump of any size is not.
+        assert a.motion.virt[:2] == ((0.0, 0.0) if kept else virtual), virtual
+        assert a.motion.reported_virt[:2] == a.motion.virt[:2]  # the next pose's reference
+
+
 def test_after_a_reconnect_the_first_pose_may_be_anywhere() -> None:
     h = Harness()
     h.join("a", large_table())

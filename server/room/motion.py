@@ -52,7 +52,13 @@ def on_pose(room: RoomState, player: Player, pose: Pose, now: float) -> list[Eff
             return []
         # Refused, but a quick lunge that puts the player at a wall: safety first, reset
         # from there (a far teleport to a wall is not believed, or anyone could force resets).
+        # Its virtual part is believed only as far as such a step goes under the largest
+        # translation gain: else any virtual jump could ride along on a step to a wall. A
+        # virtual pose kept where it was is also what the next pose is judged against, so
+        # that pose cannot carry the jump either.
         verdict = Verdict.JUMP
+        if _dist(virt, m.reported_virt) > LUNGE_M * room.params.gain_t_max:
+            virt = m.virt
     jump = verdict is Verdict.JUMP
     dt = now - m.last_time if m.has_pose else 0.0
     if jump:
@@ -85,6 +91,10 @@ def on_pose(room: RoomState, player: Player, pose: Pose, now: float) -> list[Eff
     elif player.phase is Phase.IDLE and player.turn_asked != player.turn:
         effects += _plan_turn(room, player)
     return effects
+
+
+def _dist(a: tuple[float, float, float], b: tuple[float, float, float]) -> float:
+    return math.hypot(a[0] - b[0], a[1] - b[1])
 
 
 def _plan_turn(room: RoomState, player: Player) -> list[Effect]:
