@@ -267,6 +267,9 @@ def test_http_api_validates_and_guards(tmp_path: Path) -> None:
         assert (
             http("POST", f"{base}/v1/rooms/{rid}/seats", {"name": "a", "space_id": sid})[0] == 201
         )
+        forged = {"name": "eve\n2026-01-01 ERROR forged", "space_id": sid}
+        status, body = http("POST", f"{base}/v1/rooms/{rid}/seats", forged)
+        assert status == 422 and "name" in body["detail"] and "line breaks" in body["detail"]
         status, body = http("POST", f"{base}/v1/rooms/{rid}/seats", {"name": "b", "space_id": sid})
         assert status == 409 and "full" in body["detail"]
         assert http("DELETE", f"{base}/v1/spaces/{sid}")[0] == 409

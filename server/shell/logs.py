@@ -58,8 +58,25 @@ def configure(level: str = "info", fmt: str = "text") -> None:
 def event(room_id: str, kind: str, player_id: str | None, data: dict[str, Any]) -> None:
     """A line for one of the room log's events (see :data:`LOGGED_KINDS`)."""
     fields = {"room": room_id, "kind": kind, "player": player_id, **_brief(data)}
-    text = " ".join(f"{k}={v}" for k, v in fields.items() if v is not None)
+    text = " ".join(f"{k}={_text(v)}" for k, v in fields.items() if v is not None)
     EVENTS.info(text, extra={"fields": fields})
+
+
+def _text(value: Any) -> str:
+    """A field's value for the text line: players choose their names, so a string with a
+    space, a quote, an equals sign or anything unprintable (a newline would start a forged
+    line) is quoted, with those escaped."""
+    if not isinstance(value, str):
+        return _escaped(str(value))
+    if value and value.isprintable() and not any(c in value for c in ' "=\\'):
+        return value
+    return '"' + _escaped(value.replace("\\", "\\\\").replace('"', '\\"')) + '"'
+
+
+def _escaped(text: str) -> str:
+    if text.isprintable():
+        return text
+    return "".join(c if c.isprintable() else c.encode("unicode_escape").decode() for c in text)
 
 
 def _brief(data: dict[str, Any]) -> dict[str, Any]:

@@ -6,13 +6,14 @@ import asyncio
 import csv
 import io
 import secrets
+import unicodedata
 from collections.abc import Iterator
 from typing import Annotated, Any, Literal
 
 import orjson
 from fastapi import APIRouter, HTTPException, Query, Request, Response, WebSocket
 from fastapi.responses import RedirectResponse, StreamingResponse
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field
 
 from rdw_core.errors import RdwError
 from rdw_core.params import ControllerParams
@@ -62,9 +63,17 @@ class RoomIn(BaseModel):
     params: ParamsIn = Field(default_factory=ParamsIn)
 
 
+def _printable(name: str) -> str:
+    # Names go to the other players and into the service's log, where a line break would
+    # start a forged line. (Format characters stay: an emoji's zero-width joiner is one.)
+    if any(unicodedata.category(c) in ("Cc", "Zl", "Zp") for c in name):
+        raise ValueError("a name may not contain control characters or line breaks")
+    return name
+
+
 class SeatIn(BaseModel):
     model_config = ConfigDict(allow_inf_nan=False)
-    name: Annotated[str, Field(min_length=1, max_length=64)]
+    name: Annotated[str, Field(min_length=1, max_length=64), AfterValidator(_printable)]
     space_id: Annotated[str, Field(min_length=1, max_length=64)]
     speed: Annotated[float, Field(ge=0.2, le=3.0)] | None = None
 
