@@ -134,6 +134,9 @@ def test_room_params_are_typed_and_bounded(tmp_path: Path) -> None:
         raw = b'{"params": {"orientations": Infinity}}'
         status, body = raw_http("POST", f"{base}/v1/rooms", raw)
         assert status == 422 and "orientations" in body["detail"]
+        status, body = raw_http("POST", f"{base}/v1/rooms", b'{"method": "bottleneck",}')
+        assert status == 422 and "the body is not JSON" in body["detail"], body
+        assert "at character 24" in body["detail"], body
         sid = run_sync_space(base)
         status, room = http("POST", f"{base}/v1/rooms", {})
         raw = json.dumps({"name": "a", "space_id": sid, "speed": float("nan")}).encode()

@@ -79,6 +79,10 @@ async def invalid_request(_: Request, exc: Exception) -> JSONResponse:
     errors = exc.errors()
     parts = []
     for err in errors[:5]:
+        if err["type"] == "json_invalid":  # FastAPI's loc is (body, character): say so
+            reason = (err.get("ctx") or {}).get("error", "not JSON")
+            parts.append(f"the body is not JSON: {reason} at character {err['loc'][-1]}")
+            continue
         where = ".".join(str(p) for p in err["loc"])
         given = repr(err.get("input"))
         given = given if len(given) <= 40 else given[:37] + "..."
