@@ -22,7 +22,12 @@ from rdw_sim.errors import InvalidSetupError
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--experiment", choices=["A", "B", "C", "D", "all"], default=None)
+    p.add_argument(
+        "--experiment",
+        choices=["A", "B", "C", "D", "all", "H"],
+        default=None,
+        help="the paper's A-D (all: the four), or H: rooms held out from all tuning",
+    )
     p.add_argument(
         "--spaces", nargs="+", type=Path, default=None, help="your own room layouts (one per user)"
     )

@@ -1,4 +1,7 @@
-"""The experiment configurations of Sec. 4 (A-D), plus the single-user sanity check."""
+"""The experiment configurations of Sec. 4 (A-D), the single-user sanity check, and H:
+rooms held out from all tuning (none of A-D's shapes: a U, a triangle, a turned and a round
+room, obstacles, mixed sizes), to see whether a method's ranking carries to rooms it has
+never met. ``all`` is A-D, the paper's sweep."""
 
 from __future__ import annotations
 
@@ -46,7 +49,7 @@ def _rect(w: float, d: float) -> PhysicalSpace:
 
 
 def configurations(experiment: str) -> list[Configuration]:
-    """``experiment`` is A, B, C, D, all, or sanity."""
+    """``experiment`` is A, B, C, D, all (A-D), H (held out), or sanity."""
     out: list[Configuration] = []
     if experiment in ("A", "all"):
         out += [Configuration(f"A-{n}", "A", (_rect(5, 5),) * n) for n in (2, 3, 4, 6)]
@@ -60,8 +63,14 @@ def configurations(experiment: str) -> list[Configuration]:
         for combo in ("d1", "d2"):
             spaces = tuple(load_space(LAYOUTS / f"{combo}_{i}.json") for i in (1, 2, 3))
             out.append(Configuration(combo.upper(), "D", spaces))
+    if experiment == "H":
+        for combo, users in (("h1", 3), ("h2", 2), ("h3", 4), ("h4", 2)):
+            spaces = tuple(load_space(LAYOUTS / f"{combo}_{i}.json") for i in range(1, users + 1))
+            out.append(Configuration(combo.upper(), "H", spaces))
     if experiment == "sanity":
         out += [Configuration(f"single-{s}", "sanity", (_rect(s, s),)) for s in (5, 10)]
     if not out:
-        raise ExperimentError(f"unknown experiment {experiment!r}; use A, B, C, D, all or sanity")
+        raise ExperimentError(
+            f"unknown experiment {experiment!r}; use A, B, C, D, all, H or sanity"
+        )
     return out

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from experiments.configs import Configuration
+from experiments.configs import Configuration, configurations
 from experiments.report import (
     CSV_HEADER,
     readme_table,
@@ -179,3 +179,14 @@ def test_sim_names_a_distance_step_or_speed_that_cannot_run(
         assert named in err and "Traceback" not in err, err
     with pytest.raises(InvalidSetupError, match="turn_rate"):
         SimConfig(turn_rate=0.0)
+
+
+def test_the_held_out_rooms_are_none_of_the_sweeps() -> None:
+    held_out = configurations("H")
+    swept = {s.content_key for c in configurations("all") for s in c.spaces}
+    assert [c.name for c in held_out] == ["H1", "H2", "H3", "H4"]
+    assert {c.users for c in held_out} == {2, 3, 4}
+    for c in held_out:
+        assert c.experiment == "H"
+        assert not swept & {s.content_key for s in c.spaces}, c.name
+    assert "H1" not in {c.name for c in configurations("all")}  # all stays the paper's A-D
