@@ -40,7 +40,8 @@ def load_space(path: Path) -> PhysicalSpace:
     except InvalidSpaceError as exc:
         raise LayoutFileError(f"{path}: {exc}") from None
     if not space.name:
-        space = PhysicalSpace(space.boundary, space.obstacles, name=Path(path).stem)
+        # From the rings as given: the merged outlines lose a floor they enclose.
+        space = PhysicalSpace(space.boundary, space.obstacle_rings, name=Path(path).stem)
     return space
 
 

@@ -4,11 +4,12 @@ committed sweep is what the code computes today."""
 from __future__ import annotations
 
 import csv
+import json
 from pathlib import Path
 
 import pytest
 
-from experiments.configs import Configuration, configurations
+from experiments.configs import Configuration, configurations, load_space
 from experiments.report import (
     CSV_HEADER,
     readme_table,
@@ -190,3 +191,19 @@ def test_the_held_out_rooms_are_none_of_the_sweeps() -> None:
         assert c.experiment == "H"
         assert not swept & {s.content_key for s in c.spaces}, c.name
     assert "H1" not in {c.name for c in configurations("all")}  # all stays the paper's A-D
+
+
+def test_a_nameless_layout_file_keeps_the_floor_its_obstacles_enclose(tmp_path: Path) -> None:
+    bars = [
+        [[2, 2], [8, 2], [8, 2.5], [2, 2.5]],
+        [[2, 7.5], [8, 7.5], [8, 8], [2, 8]],
+        [[2, 2], [2.5, 2], [2.5, 8], [2, 8]],
+        [[7.5, 2], [8, 2], [8, 8], [7.5, 8]],
+    ]
+    layout = {"boundary": [[0, 0], [10, 0], [10, 10], [0, 10]], "obstacles": bars}
+    path = tmp_path / "courtyard.json"
+    path.write_text(json.dumps(layout))
+    space = load_space(path)
+    assert space.name == "courtyard"
+    assert space.content_key == PhysicalSpace.from_dict(layout).content_key
+    assert space.area == pytest.approx(100 - 4 * 6 * 0.5 + 4 * 0.25)  # the courtyard's 25 m2 too
