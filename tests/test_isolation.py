@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from clients.http import request
 from tests.live_server import live_server
 from tests.wsclient import (
     Player,
@@ -353,3 +354,34 @@ def test_stored_spaces_have_a_quota(tmp_path: Path) -> None:
         assert "max_spaces 2" in body["detail"]
         assert http("DELETE", f"{base}/v1/spaces/{first['id']}")[0] == 204
         assert http("POST", f"{base}/v1/spaces", square)[0] == 201  # room made again
+
+
+def test_working_out_a_large_layouts_cost_does_not_hold_the_loop(tmp_path: Path) -> None:
+    # A 6,000-vertex star: within the vertex limit, seconds to cost, and refused as too costly.
+    radii = [30.0 if i % 2 else 29.5 for i in range(6000)]
+    star = [
+        [r * float(np.cos(2 * np.pi * i / 6000)), r * float(np.sin(2 * np.pi * i / 6000))]
+        for i, r in enumerate(radii)
+    ]
+    with live_server(tmp_path) as server:
+        base = server.http
+        answers: list[Any] = []
+        for path in ("/v1/spaces/validate", "/v1/spaces"):
+            costing = threading.Thread(
+                target=lambda p=path: answers.append(
+                    request("POST", base + p, {"boundary": star}, timeout=120)
+                ),
+                daemon=True,
+            )
+            costing.start()
+            slowest = 0.0
+            while costing.is_alive():
+                t0 = time.monotonic()
+                assert http("GET", f"{base}/healthz")[0] == 200
+                slowest = max(slowest, time.monotonic() - t0)
+                time.sleep(0.05)
+            costing.join()
+            assert slowest < 0.8, (path, slowest)  # it held the loop for the whole cost
+        (_, checked), (status, stored) = answers
+        assert checked["valid"] is False and "would cost" in checked["error"], checked
+        assert status == 422 and stored["code"] == "build_too_costly", stored

@@ -201,7 +201,8 @@ async def validate_space(layout: LayoutIn, svc: ServiceDep, _: WriterDep) -> Val
     params = ControllerParams()
     try:
         space = await asyncio.to_thread(build_space, layout, params)
-        cost = svc.check_cost(space, params, svc.settings.max_build_cost)
+        # Off the loop, as the build's own check: seconds for a large outline.
+        cost = await asyncio.to_thread(svc.check_cost, space, params, svc.settings.max_build_cost)
     except (RdwError, RoomError) as exc:
         return Validation(valid=False, error=str(exc))
     out = Validation(
@@ -242,7 +243,9 @@ async def get_space(space_id: str, svc: ServiceDep, _: ReaderDep) -> SpaceDetail
     )
     # Deleted meanwhile, or too costly to rebuild (an older format): the layout alone.
     with contextlib.suppress(RoomError, RdwError):
-        out.skeleton = skeleton_view(await svc.table_for(space_id, ControllerParams()))
+        table = await svc.table_for(space_id, ControllerParams())
+        # Off the loop: the view of the largest layouts takes a tenth of a second or more.
+        out.skeleton = await asyncio.to_thread(skeleton_view, table)
     return out
 
 

@@ -331,7 +331,10 @@ class Service:
         self, space: PhysicalSpace, params: ControllerParams, budget: float | None = None
     ) -> SkeletonTable:
         """Build a table in the build pool (one build per key at a time)."""
-        self.check_cost(space, params, self.settings.max_build_cost if budget is None else budget)
+        # Off the loop: the cost of a large outline takes seconds to work out (its core is
+        # a buffer of the whole floor), and every room's poses wait on the loop.
+        limit = self.settings.max_build_cost if budget is None else budget
+        await asyncio.to_thread(self.check_cost, space, params, limit)
         key = table_key(space, params)
         running = self._building.get(key)
         if running is None:
