@@ -97,10 +97,9 @@ def test_fairwalk_is_tested_against_every_method_and_its_ratio_reported(tmp_path
     assert readme_table(summary, methods)[2] == "| A-2 | 12 | **7** | 20 | 11 | 22 |"
 
 
-def test_readme_table_is_the_committed_runs() -> None:
-    import json
-
-    summary = json.loads((COMMITTED.parent / "summary.json").read_text())
+@pytest.mark.parametrize("run", [COMMITTED.parent, COMMITTED.parent / "held_out"])
+def test_readme_table_is_the_committed_runs(run: Path) -> None:
+    summary = json.loads((run / "summary.json").read_text())
     methods = list(summary["configurations"][0]["methods"])
     table = "\n".join(readme_table(summary, methods))
     assert table in (Path(__file__).parent.parent / "README.md").read_text()
