@@ -385,3 +385,20 @@ def test_working_out_a_large_layouts_cost_does_not_hold_the_loop(tmp_path: Path)
         (_, checked), (status, stored) = answers
         assert checked["valid"] is False and "would cost" in checked["error"], checked
         assert status == 422 and stored["code"] == "build_too_costly", stored
+
+
+def test_uploads_at_once_cannot_pass_the_space_quota_together(tmp_path: Path) -> None:
+    square = {"boundary": [[0, 0], [3, 0], [3, 3], [0, 3]]}
+    with live_server(tmp_path, max_spaces=3) as server:
+        base = server.http
+
+        async def scenario() -> None:
+            answers = await asyncio.gather(
+                *(ahttp("POST", f"{base}/v1/spaces", square) for _ in range(20))
+            )
+            statuses = sorted(status for status, _ in answers)
+            assert statuses == [201] * 3 + [429] * 17, statuses
+            status, listed = await ahttp("GET", f"{base}/v1/spaces")
+            assert status == 200 and len(listed) == 3
+
+        run(scenario, 60)

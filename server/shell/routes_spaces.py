@@ -25,6 +25,7 @@ from server.errors import RoomError
 from server.shell.deps import ReaderDep, ServiceDep, WriterDep, finite
 from server.shell.problems import ApiError
 from server.shell.service import BuildRefusedError
+from server.shell.store import SpacesFullError
 
 router = APIRouter(prefix="/v1/spaces")
 
@@ -146,6 +147,14 @@ async def _space(layout: LayoutIn, params: ControllerParams) -> PhysicalSpace:
         raise ApiError(422, str(exc), "invalid_space") from None
 
 
+def _spaces_full(stored: int, limit: int) -> HTTPException:
+    return ApiError(
+        429,
+        f"the service already stores {stored} spaces (max_spaces {limit}); delete some first",
+        "quota_exceeded",
+    )
+
+
 def refused(exc: BuildRefusedError) -> HTTPException:
     if exc.busy:
         return ApiError(503, str(exc), "builder_busy", headers={"Retry-After": "30"})
@@ -156,14 +165,11 @@ def refused(exc: BuildRefusedError) -> HTTPException:
 async def create_space(layout: LayoutIn, svc: ServiceDep, _: WriterDep) -> SpaceOut:
     # Each upload is a row (and its table) for good: without a bound, one client could
     # fill the disk with them.
+    # Counted first, to refuse before any build, and again as the row is written, where
+    # uploads running at once cannot all pass.
     stored_already = await asyncio.to_thread(svc.store.space_count)
     if stored_already >= svc.settings.max_spaces:
-        raise ApiError(
-            429,
-            f"the service already stores {stored_already} spaces (max_spaces "
-            f"{svc.settings.max_spaces}); delete some first",
-            "quota_exceeded",
-        )
+        raise _spaces_full(stored_already, svc.settings.max_spaces)
     params = ControllerParams()
     space = await _space(layout, params)
     t0 = time.perf_counter()
@@ -185,9 +191,19 @@ async def create_space(layout: LayoutIn, svc: ServiceDep, _: WriterDep) -> Space
     }
     svc.tables.put(table)
     stored = svc.store.put_space(
-        space_id, space.name, space.to_dict(), table.to_bytes(), table.key, info, time.time()
+        space_id,
+        space.name,
+        space.to_dict(),
+        table.to_bytes(),
+        table.key,
+        info,
+        time.time(),
+        at_most=svc.settings.max_spaces,
     )
-    await asyncio.wrap_future(stored)
+    try:
+        await asyncio.wrap_future(stored)
+    except SpacesFullError as exc:
+        raise _spaces_full(exc.stored, svc.settings.max_spaces) from None
     if svc.cluster is not None:
         row = await asyncio.to_thread(svc.store.space, space_id)
         if row is not None:

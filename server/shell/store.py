@@ -60,6 +60,14 @@ CREATE TABLE IF NOT EXISTS events (
 _STOP = object()
 
 
+class SpacesFullError(Exception):
+    """The store already holds as many spaces as it may (``put_space(at_most=...)``)."""
+
+    def __init__(self, stored: int) -> None:
+        super().__init__(f"{stored} spaces stored")
+        self.stored = stored
+
+
 class Store:
     def __init__(self, path: Path, *, commit_interval: float = 0.05) -> None:
         self.path = path
@@ -164,9 +172,12 @@ class Store:
         created: float,
         *,
         if_absent: bool = False,
+        at_most: int | None = None,
     ) -> Future[Any]:
         """Store a space; ``if_absent`` keeps one already there (a copy from the cluster
-        that two requests fetched at once)."""
+        that two requests fetched at once). With ``at_most``, a space that would make more
+        than that many is refused with :class:`SpacesFullError`: counted in the writer,
+        where no other upload can come between the count and the row."""
         verb = "INSERT OR IGNORE" if if_absent else "INSERT"
         row = (
             space_id,
@@ -177,9 +188,15 @@ class Store:
             orjson.dumps(info).decode(),
             created,
         )
-        return self.submit(
-            lambda conn: conn.execute(f"{verb} INTO spaces VALUES (?, ?, ?, ?, ?, ?, ?)", row)
-        )
+
+        def insert(conn: sqlite3.Connection) -> Any:
+            if at_most is not None:
+                stored = int(conn.execute("SELECT COUNT(*) FROM spaces").fetchone()[0])
+                if stored >= at_most:
+                    raise SpacesFullError(stored)
+            return conn.execute(f"{verb} INTO spaces VALUES (?, ?, ?, ?, ?, ?, ?)", row)
+
+        return self.submit(insert)
 
     def put_table(self, key: str, layout: dict[str, Any], table: bytes) -> Future[Any]:
         """A table built for parameters other than the space's stored one, for the workers."""
