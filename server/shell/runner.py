@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import socket
 from typing import Any
 
@@ -10,6 +11,7 @@ from fastapi import FastAPI
 
 from rdw_core import libm
 from server.shell.app import create_app
+from server.shell.http_protocol import GuardedHttpProtocol
 from server.shell.settings import Settings
 from server.shell.websocket_protocol import GuardedWebSocketProtocol
 
@@ -21,7 +23,8 @@ def uvicorn_options(settings: Settings) -> dict[str, Any]:
         "host": settings.host,
         "port": settings.port,
         "loop": "auto",  # uvloop where it is installed (a dependency but on Windows)
-        "http": "auto",  # httptools, likewise
+        # httptools, with a size and a time limit on a request's head.
+        "http": GuardedHttpProtocol,
         # uvicorn's websockets-sansio, guarded against a peer that sends but never reads.
         "ws": GuardedWebSocketProtocol,
         "ws_per_message_deflate": False,
@@ -57,4 +60,19 @@ def serve(settings: Settings) -> None:
     to compile (:func:`rdw_core.libm.use_python_math`): every player's pose waits on that
     loop, and a compile holds it for a second or more."""
     libm.use_python_math()
+    _raise_open_files_limit()
     make_server(settings).run()
+
+
+def _raise_open_files_limit() -> None:
+    """Every player holds a socket: the usual soft limit of 1,024 open files would refuse
+    new players long before the machine runs out of anything. Raised to the hard limit."""
+    try:
+        import resource
+    except ImportError:  # Windows
+        return
+    soft, hard = resource.getrlimit(resource.RLIMIT_NOFILE)
+    wanted = hard if hard != resource.RLIM_INFINITY else max(soft, 1 << 20)
+    if soft != resource.RLIM_INFINITY and soft < wanted:
+        with contextlib.suppress(ValueError, OSError):  # some systems cap it below hard
+            resource.setrlimit(resource.RLIMIT_NOFILE, (wanted, hard))
