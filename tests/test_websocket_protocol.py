@@ -3,6 +3,7 @@ time (server/shell/websocket_protocol.py), on a real uvicorn."""
 
 from __future__ import annotations
 
+import asyncio
 import base64
 import concurrent.futures
 import contextlib
@@ -19,7 +20,7 @@ import pytest
 from server.shell import websocket_protocol
 from server.shell.websocket_protocol import GuardedWebSocketProtocol
 from tests.live_server import LiveServer, live_server
-from tests.wsclient import connect, http, run
+from tests.wsclient import Player, connect, http, new_room, new_space, run, seat
 
 
 def _ws_protocols(server: LiveServer) -> list[GuardedWebSocketProtocol]:
@@ -105,3 +106,49 @@ def test_a_reading_client_still_gets_its_pongs(tmp_path: Path) -> None:
             await ws.close()
 
         run(scenario, 15)
+
+
+def _text_frame(text: str) -> bytes:
+    payload = text.encode()
+    assert len(payload) < 2**16
+    length = (
+        bytes([0x80 | len(payload)])
+        if len(payload) < 126
+        else bytes([0xFE]) + len(payload).to_bytes(2, "big")
+    )
+    return bytes([0x81]) + length + b"\0\0\0\0" + payload  # masked with zeros
+
+
+def test_a_player_who_stops_reading_is_found_slow_while_the_room_goes_on(
+    tmp_path: Path,
+) -> None:
+    """The kernel's send buffer, left to tune itself, took megabytes of a room's frames
+    for a player who did not read them, and the service never saw them queue up."""
+    settings = {"outgoing_queue": 8, "ping_interval": 60.0, "ping_timeout": 60.0}
+    with live_server(tmp_path, **settings) as server:
+        base = server.http
+
+        async def scenario() -> None:
+            space = await new_space(base, 4, 4)
+            room = await new_room(base)
+            quiet = await seat(base, room, space, "quiet")
+            sock = _open_unread_socket(server.port, f"/v1/rooms/{room}/ws")
+            try:
+                hello = '{"type":"hello","protocol":1,"seat_token":"%s"}'
+                sock.sendall(_text_frame(hello % quiet["seat_token"]))
+                loud = await seat(base, room, space, "loud")
+                sender = await Player.join(loud["ws_url"], seat_token=loud["seat_token"])
+                metrics = server.service.metrics
+                t0 = time.monotonic()
+                while metrics.value("fairwalk_slow_consumers_total") < 1:
+                    assert time.monotonic() - t0 < 20, "never found slow"
+                    # 20 events a second of 900 bytes, the event limit, to the quiet one.
+                    await sender.send(
+                        type="event", name="pad", data={"x": "a" * 900}, to=quiet["player_id"]
+                    )
+                    await asyncio.sleep(0.05)
+                await sender.send(type="event", name="still", data={})  # the room goes on
+            finally:
+                sock.close()
+
+        run(scenario, 40)

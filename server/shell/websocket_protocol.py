@@ -12,17 +12,25 @@ and the close after a session all waited on a peer that would never read. Two gu
   and drops the connection.
 
 The app's own frames wait for the output to drain (uvicorn's ``send``), so only the
-protocol's pongs could grow it unbounded.
+protocol's pongs could grow it unbounded. But the kernel's own send buffer grows by itself
+to megabytes (Linux tunes it up to ``tcp_wmem``'s 4 MiB): a player who reads slowly took
+minutes of world snapshots into it, read them a minute late, and the service never saw a
+full queue to call them a slow consumer. A socket's send buffer is set to
+``SEND_BUFFER`` instead (Linux doubles it for its own bookkeeping), a second or more of
+what a room sends even to a far-away player, so the backlog comes back up to the service.
 """
 
 from __future__ import annotations
 
 import asyncio
+import contextlib
+import socket
 from typing import Any, cast
 
 from uvicorn.protocols.websockets.websockets_sansio_impl import WebSocketsSansIOProtocol
 
 ABORT_AFTER = 5.0  # seconds a closing socket may take to deliver what it still has to send
+SEND_BUFFER = 64 * 1024  # bytes of SO_SNDBUF
 
 
 class _Transport:
@@ -52,6 +60,10 @@ class GuardedWebSocketProtocol(WebSocketsSansIOProtocol):
     def connection_made(self, transport: asyncio.BaseTransport) -> None:
         # uvloop's transports are not asyncio.Transport subclasses, but have its methods.
         guarded = _Transport(cast(asyncio.Transport, transport), self.loop)
+        sock = transport.get_extra_info("socket")
+        if sock is not None and sock.family in (socket.AF_INET, socket.AF_INET6):
+            with contextlib.suppress(OSError):
+                sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, SEND_BUFFER)
         super().connection_made(cast(asyncio.Transport, guarded))
 
     def connection_lost(self, exc: Exception | None) -> None:
