@@ -61,6 +61,27 @@ def test_closed_rooms_logs_are_deleted_after_the_retention_and_live_ones_kept(
         assert http("GET", f"{server.http}/v1/rooms/{live}/events")[0] == 200
 
 
+def test_a_long_log_is_exported_whole_and_in_order_page_by_page(tmp_path: Path) -> None:
+    from server.shell import routes_rooms
+
+    with live_server(tmp_path) as server:
+        room = http("POST", f"{server.http}/v1/rooms", {})[1]["id"]
+        # Two and a half pages of poses after the room's own first events.
+        n = int(2.5 * routes_rooms.EXPORT_PAGE)
+        rows = [(room, 1000 + i, 1.0 + i, "pose", "pl_x", {"i": i}) for i in range(n)]
+        server.service.store.append_events(rows)
+        lines = http("GET", f"{server.http}/v1/rooms/{room}/events")[1].splitlines()
+        seqs = [json.loads(line)["seq"] for line in lines]
+        assert seqs == sorted(set(seqs)) and seqs[-n:] == list(range(1000, 1000 + n))
+        assert json.loads(lines[0])["kind"] == "room_created"
+        status, text = http("GET", f"{server.http}/v1/rooms/{room}/events?format=csv")
+        table = text.splitlines()
+        assert status == 200 and table[0] == "seq,t,kind,player_id,data"
+        assert [int(r.split(",")[0]) for r in table[1:]] == seqs
+        last = f'{999 + n},{n:.6f},pose,pl_x,"{{""i"":{n - 1}}}"'
+        assert table[-1] == last, table[-1]
+
+
 def test_an_empty_room_closes_after_its_time_to_live(tmp_path: Path) -> None:
     with live_server(tmp_path, empty_room_ttl=0.3) as server:
         room = http("POST", f"{server.http}/v1/rooms", {})[1]["id"]

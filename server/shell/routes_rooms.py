@@ -7,7 +7,7 @@ import csv
 import io
 import secrets
 import unicodedata
-from collections.abc import Iterator
+from collections.abc import AsyncIterator, Callable
 from typing import Annotated, Any, Literal
 
 import orjson
@@ -335,11 +335,14 @@ async def room_events(
             return moved
         raise HTTPException(404, f"no room {room_id}")
     await asyncio.to_thread(svc.store.flush)
-    events = await asyncio.to_thread(lambda: list(svc.store.events(room_id)))
+    # Streamed a page at a time, each read and encoded off the loop: a room's log can run
+    # to millions of rows, which held in one list took the server past a gigabyte and its
+    # loop for a second.
     if format == "csv":
-        return StreamingResponse(_csv(events), media_type="text/csv")
-    body = b"".join(orjson.dumps(e) + b"\n" for e in events)
-    return Response(body, media_type="application/x-ndjson")
+        return StreamingResponse(_pages(svc, room_id, _csv_page, _CSV_HEAD), media_type="text/csv")
+    return StreamingResponse(
+        _pages(svc, room_id, _jsonl_page, b""), media_type="application/x-ndjson"
+    )
 
 
 @router.websocket("/{room_id}/ws")
@@ -365,10 +368,40 @@ async def spectator_socket(websocket: WebSocket, room_id: str) -> None:
     await spectate(websocket.app.state.service, websocket, room_id)
 
 
-def _csv(events: list[dict[str, Any]]) -> Iterator[str]:
+EXPORT_PAGE = 2000  # events a page of an export: about a megabyte at most
+
+
+async def _pages(
+    svc: Service, room_id: str, encode: Callable[[list[dict[str, Any]]], bytes], head: bytes
+) -> AsyncIterator[bytes]:
+    if head:
+        yield head
+    after = -1
+    while True:
+        page = await asyncio.to_thread(_encoded_page, svc, room_id, after, encode)
+        if page is None:
+            return
+        after, body = page
+        yield body
+
+
+def _encoded_page(
+    svc: Service, room_id: str, after: int, encode: Callable[[list[dict[str, Any]]], bytes]
+) -> tuple[int, bytes] | None:
+    events = svc.store.events_after(room_id, after, EXPORT_PAGE)
+    return (events[-1]["seq"], encode(events)) if events else None
+
+
+def _jsonl_page(events: list[dict[str, Any]]) -> bytes:
+    return b"".join(orjson.dumps(e) + b"\n" for e in events)
+
+
+_CSV_HEAD = b"seq,t,kind,player_id,data\r\n"
+
+
+def _csv_page(events: list[dict[str, Any]]) -> bytes:
     buf = io.StringIO()
     writer = csv.writer(buf)
-    writer.writerow(["seq", "t", "kind", "player_id", "data"])
     for e in events:
         writer.writerow(
             [
@@ -379,4 +412,4 @@ def _csv(events: list[dict[str, Any]]) -> Iterator[str]:
                 orjson.dumps(e["data"]).decode(),
             ]
         )
-    yield buf.getvalue()
+    return buf.getvalue().encode()

@@ -335,15 +335,30 @@ class Store:
                 "SELECT seq, t, kind, player_id, data FROM events WHERE room_id = ? ORDER BY seq",
                 (room_id,),
             ):
-                yield {
-                    "seq": r["seq"],
-                    "t": r["t"],
-                    "kind": r["kind"],
-                    "player_id": r["player_id"],
-                    "data": orjson.loads(r["data"]),
-                }
+                yield _event(r)
         finally:
             conn.close()
+
+    def events_after(self, room_id: str, seq: int, limit: int) -> list[dict[str, Any]]:
+        """Up to ``limit`` of a room's events after ``seq``, in order: a page of an export
+        too long to hold at once (each page its own query, so any thread may read it)."""
+        with self._read() as conn:
+            rows = conn.execute(
+                "SELECT seq, t, kind, player_id, data FROM events WHERE room_id = ? AND seq > ? "
+                "ORDER BY seq LIMIT ?",
+                (room_id, seq, limit),
+            ).fetchall()
+        return [_event(r) for r in rows]
+
+
+def _event(r: sqlite3.Row) -> dict[str, Any]:
+    return {
+        "seq": r["seq"],
+        "t": r["t"],
+        "kind": r["kind"],
+        "player_id": r["player_id"],
+        "data": orjson.loads(r["data"]),
+    }
 
 
 def _room_row(r: sqlite3.Row) -> dict[str, Any]:
