@@ -99,6 +99,27 @@ def test_events_reach_exactly_their_addressees_and_are_logged(tmp_path: Path) ->
         run(scenario, 20)
 
 
+def test_a_rooms_log_keeps_players_payloads_whole_only_within_its_budget(tmp_path: Path) -> None:
+    with live_server(tmp_path, max_room_log_mb=0.01) as server:  # 10,485 bytes
+
+        async def scenario() -> None:
+            rid, _, (a, b, _c) = await three(server)
+            for i in range(6):  # 3 KB each: the fourth is over the budget
+                await a.send(type="set_props", props={"map": f"{i}" * 3000})
+                assert (await b.expect("props"))["values"]["map"] == f"{i}" * 3000
+            await a.send(type="event", name="late", data={"pad": "x" * 500})
+            assert (await b.expect("event"))["name"] == "late"  # the game goes on
+            _, log = await ahttp("GET", f"{server.http}/v1/rooms/{rid}/events")
+            rows = [json.loads(line) for line in log.splitlines()]
+            kinds = [r["kind"] for r in rows if r["kind"] in ("props", "event", "log_budget_spent")]
+            assert kinds == ["props"] * 3 + ["log_budget_spent"] + ["props"] * 3 + ["event"]
+            props = [r["data"] for r in rows if r["kind"] == "props"]
+            assert all(p["changed"]["map"] == f"{i}" * 3000 for i, p in enumerate(props[:3]))
+            assert all(p["kept"] is False and p["bytes"] > 3000 for p in props[3:])
+
+        run(scenario, 30)
+
+
 def test_a_stale_compare_and_set_is_refused_and_the_winner_reaches_everyone(
     tmp_path: Path,
 ) -> None:

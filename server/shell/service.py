@@ -19,6 +19,7 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from typing import Any
 
+import orjson
 from pebble import ProcessExpired
 
 from rdw_core.errors import TableMismatchError
@@ -74,6 +75,10 @@ class BuildRefusedError(RoomError):
         self.busy = busy
 
 
+# Log kinds whose data the players choose: bounded per room (Settings.max_room_log_mb).
+PLAYER_PAYLOADS = frozenset({"event", "props"})
+
+
 @dataclass
 class LiveRoom:
     room: Room
@@ -81,6 +86,8 @@ class LiveRoom:
     conns: dict[str, Connection] = field(default_factory=dict)
     spectators: int = 0
     event_seq: int = 0
+    logged_bytes: int = 0  # of the players' own payloads (events, properties) in the log
+    log_budget_spent: bool = False
     tasks: set[asyncio.Task[None]] = field(default_factory=set)
     # The room's decisions run one at a time, in order; other rooms' never wait on them.
     lane: asyncio.Lock = field(default_factory=asyncio.Lock)
@@ -526,13 +533,30 @@ class Service:
     def _log(self, live: LiveRoom, eff: Log, now: float) -> None:
         if eff.kind in logs.LOGGED_KINDS:
             logs.event(live.room.room_id, eff.kind, eff.player_id, eff.data)
+        data = eff.data
+        if eff.kind in PLAYER_PAYLOADS:
+            data = self._within_budget(live, eff, now)
         live.event_seq += 1
         try:
             self.store.append_events(
-                [(live.room.room_id, live.event_seq, now, eff.kind, eff.player_id, eff.data)]
+                [(live.room.room_id, live.event_seq, now, eff.kind, eff.player_id, data)]
             )
         except TypeError:  # not encodable (the protocol's limits should make this never)
             log.exception("room %s: event %s not logged", live.room.room_id, eff.kind)
+
+    def _within_budget(self, live: LiveRoom, eff: Log, now: float) -> dict[str, Any]:
+        """A game event or property change as the log keeps it: whole until the room's
+        budget is spent, then its size alone (one client changing 16 KiB of properties at
+        the event rate wrote a gigabyte an hour, for good)."""
+        size = len(orjson.dumps(eff.data))
+        if not live.log_budget_spent:
+            if live.logged_bytes + size <= self.settings.max_room_log_mb * 2**20:
+                live.logged_bytes += size
+                return eff.data
+            live.log_budget_spent = True  # and said so, once
+            limit = {"max_room_log_mb": self.settings.max_room_log_mb}
+            self._log(live, Log("log_budget_spent", None, limit), now)
+        return {"bytes": size, "kept": False}
 
     def _drop_slow(self, live: LiveRoom, conn: Connection) -> None:
         self.metrics.dropped_slow.inc()

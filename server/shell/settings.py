@@ -74,6 +74,9 @@ class Settings(BaseSettings):
     log_level: Literal["debug", "info", "warning", "error"] = _f("info", "service log level")
     log_format: Literal["text", "json"] = _f("text", "service log lines")
     commit_interval: float = _f(0.05, "seconds the event log gathers before a commit", gt=0)
+    max_room_log_mb: float = _f(
+        64.0, "MB of game events and property changes a room's log keeps in full", gt=0
+    )
     log_retention_days: float = _f(
         0.0, "days a closed room's record and log are kept; 0: kept for good", ge=0
     )
