@@ -68,6 +68,9 @@ def shot(page: Page, name: str) -> None:
         page.screenshot(path=str(Path(SHOTS) / f"{name}.png"))
 
 
+SQUARE = {"boundary": [[0, 0], [4, 0], [4, 4], [0, 4]]}
+
+
 def make_space(base: str, w: float, d: float) -> str:
     status, body = http(
         "POST",
@@ -112,7 +115,8 @@ def test_dashboard_lists_a_room_and_its_reset_count_rises(
     )
     first = int(page.inner_text("#reset-count"))
     page.wait_for_function(
-        f"Number(document.getElementById('reset-count').textContent) > {first}", timeout=12_000
+        f"() => Number(document.getElementById('reset-count').textContent) > {first}",
+        timeout=12_000,
     )
     page.select_option("#heat", "escapability")
     page.wait_for_timeout(500)
@@ -123,17 +127,43 @@ def test_dashboard_lists_a_room_and_its_reset_count_rises(
     assert errors == []
 
 
+def test_dashboard_watches_with_the_read_key_in_its_address(
+    browser: Browser, tmp_path: Path
+) -> None:
+    writer, reader = "w" * 20, "r" * 20
+    keys = (f"server:{writer}", f"read:{reader}")
+    with live_server(tmp_path, api_keys=keys) as keyed:
+        base = keyed.http
+        auth = {"Authorization": f"Bearer {writer}"}
+        space = http("POST", f"{base}/v1/spaces", SQUARE, auth)[1]["id"]
+        room = http("POST", f"{base}/v1/rooms", {}, auth)[1]["id"]
+        seat = http("POST", f"{base}/v1/rooms/{room}/seats", {"name": "a", "space_id": space}, auth)
+        assert seat[0] == 201
+        page, errors = open_page(browser, f"{base}/?room={room}&key={reader}")
+        page.wait_for_selector(f"tr[data-room-id='{room}']", timeout=10_000)
+        page.wait_for_function("() => window.dashboard.snapshots > 0", timeout=10_000)
+        assert errors == []
+        # Without a key the page says why it shows nothing, instead of going quiet.
+        page, _ = open_page(browser, f"{base}/?room={room}")
+        page.wait_for_function(
+            "() => document.getElementById('rooms-status').textContent.includes('API key')"
+        )
+        page.wait_for_function(
+            "() => document.getElementById('reset-open').textContent.includes('not watching')"
+        )
+
+
 def test_editor_rejects_a_bowtie_with_the_servers_message_and_saves_a_room(
     browser: Browser, server: LiveServer
 ) -> None:
     page, errors = open_page(browser, f"{server.http}/spaces/new")
     page.fill("#layout", '{"boundary": [[0, 0], [4, 4], [4, 0], [0, 4]], "obstacles": []}')
     page.click("#validate")
-    page.wait_for_function("document.getElementById('error').textContent.length > 0")
+    page.wait_for_function("() => document.getElementById('error').textContent.length > 0")
     assert "self-intersecting" in page.inner_text("#error")
     page.click("#save")
     page.wait_for_function(
-        "document.getElementById('error').textContent.includes('self-intersecting')"
+        "() => document.getElementById('error').textContent.includes('self-intersecting')"
     )
     room = {
         "boundary": [[0, 0], [6, 0], [6, 4], [0, 4]],
@@ -141,11 +171,13 @@ def test_editor_rejects_a_bowtie_with_the_servers_message_and_saves_a_room(
     }
     page.fill("#layout", json.dumps(room))
     page.click("#validate")
-    page.wait_for_function("document.getElementById('status').textContent.startsWith('Valid')")
+    page.wait_for_function(
+        "() => document.getElementById('status').textContent.startsWith('Valid')"
+    )
     shot(page, "editor")
     page.click("#save")
     page.wait_for_function(
-        "document.getElementById('status').textContent.startsWith('Saved as sp_')"
+        "() => document.getElementById('status').textContent.startsWith('Saved as sp_')"
     )
     saved = page.get_attribute("#status", "data-space-id")
     status, body = http("GET", f"{server.http}/v1/spaces/{saved}")
@@ -154,10 +186,20 @@ def test_editor_rejects_a_bowtie_with_the_servers_message_and_saves_a_room(
     floor = {"bounds_geometry": [{"x": -2, "z": -1.5}, {"x": 2, "z": -1.5}, {"x": 2, "z": 1.5}]}
     page.fill("#layout", json.dumps(floor))
     page.click("#validate")
-    page.wait_for_function("document.getElementById('status').textContent.startsWith('Valid')")
+    page.wait_for_function(
+        "() => document.getElementById('status').textContent.startsWith('Valid')"
+    )
     x0, y0, x1, y1 = page.evaluate("window.editor.extent")
     assert x0 <= -2 and y0 <= -1.5 and x1 >= 2 and y1 >= 1.5  # in view, not clipped
     assert errors == []
+    # A layout the server's schema refuses (a 422, not a verdict) shows its message too.
+    page.fill("#layout", '{"boundary": [[0, 0], [4, 0], [4, 4], [0, 4, 1]]}')
+    for button in ("#validate", "#save"):
+        page.evaluate("document.getElementById('error').textContent = ''")
+        page.click(button)
+        page.wait_for_function("() => document.getElementById('error').textContent.length > 0")
+        assert "boundary.3" in page.inner_text("#error"), button
+    assert all("status of 422" in e for e in errors), errors  # the browser's own notes
 
 
 def test_joining_a_room_that_does_not_exist_shows_the_error(
@@ -165,7 +207,7 @@ def test_joining_a_room_that_does_not_exist_shows_the_error(
 ) -> None:
     page, errors = open_page(browser, f"{server.http}/play?room=rm_nowhere&name=web")
     page.click("#join")
-    page.wait_for_function("document.getElementById('error').textContent.length > 0")
+    page.wait_for_function("() => document.getElementById('error').textContent.length > 0")
     assert "rm_nowhere" in page.inner_text("#error")
     page.wait_for_timeout(200)
     # Shown on the page, no uncaught rejection; the browser itself logs the 404.
@@ -180,7 +222,9 @@ def test_desktop_client_walks_into_a_wall_turns_and_resumes(
     room = http("POST", f"{base}/v1/rooms", {"max_players": 2})[1]["id"]
     page, errors = open_page(browser, f"{base}/play?room={room}&space={space}&name=web")
     page.click("#join")
-    page.wait_for_function("document.getElementById('status').textContent.startsWith('Joined')")
+    page.wait_for_function(
+        "() => document.getElementById('status').textContent.startsWith('Joined')"
+    )
     page.keyboard.down("ArrowUp")
     page.wait_for_selector("#reset-prompt.visible", timeout=10_000)
     page.keyboard.up("ArrowUp")
@@ -191,9 +235,9 @@ def test_desktop_client_walks_into_a_wall_turns_and_resumes(
     page.keyboard.down("ArrowLeft")
     # Stop turning once facing the reset heading: turning on, a player standing within the
     # buffer could face the wall again and be due another reset.
-    page.wait_for_function("window.fairwalk.phase !== 'resetting'", timeout=10_000)
+    page.wait_for_function("() => window.fairwalk.phase !== 'resetting'", timeout=10_000)
     page.keyboard.up("ArrowLeft")
-    page.wait_for_function("window.fairwalk.resumes >= 1", timeout=10_000)
+    page.wait_for_function("() => window.fairwalk.resumes >= 1", timeout=10_000)
     assert not page.is_visible("#reset-prompt")
     snap = http("GET", f"{base}/v1/rooms/{room}")[1]
     assert snap["common_resets"] == 1
@@ -211,7 +255,9 @@ def test_the_player_page_shows_the_other_players_in_the_shared_world(
     room = http("POST", f"{base}/v1/rooms", {"max_players": 2})[1]["id"]
     page, errors = open_page(browser, f"{base}/play?room={room}&space={space}&name=web")
     page.click("#join")
-    page.wait_for_function("document.getElementById('status').textContent.startsWith('Joined')")
+    page.wait_for_function(
+        "() => document.getElementById('status').textContent.startsWith('Joined')"
+    )
     seat = http("POST", f"{base}/v1/rooms/{room}/seats", {"name": "headset", "space_id": space})[1]
     stop = threading.Event()
 
@@ -234,7 +280,7 @@ def test_the_player_page_shows_the_other_players_in_the_shared_world(
     thread.start()
     try:
         page.wait_for_function(
-            "(window.fairwalk.others || []).some((o) => o.name === 'headset')", timeout=10_000
+            "() => (window.fairwalk.others || []).some((o) => o.name === 'headset')", timeout=10_000
         )
         shown = page.evaluate("window.fairwalk.others")
         [other] = [o for o in shown if o["name"] == "headset"]
@@ -312,7 +358,9 @@ def test_the_webxr_path_with_an_emulated_headset(browser: Browser, server: LiveS
     page.wait_for_selector("#enter-vr:not([hidden])", timeout=10_000)
     face(page, 0.0)  # toward +x
     page.click("#enter-vr")
-    page.wait_for_function("window.fairwalk.xr && window.fairwalk.frames > 10", timeout=10_000)
+    page.wait_for_function(
+        "() => window.fairwalk.xr && window.fairwalk.frames > 10", timeout=10_000
+    )
     snap = http("GET", f"{base}/v1/rooms/{room}")[1]
     space = http("GET", f"{base}/v1/spaces/{snap['players'][0]['space_id']}")[1]
     assert space["area"] == 16.0  # the floor outline, uploaded as the player's space
@@ -326,7 +374,7 @@ def test_the_webxr_path_with_an_emulated_headset(browser: Browser, server: LiveS
     for i in range(1, 21):  # turn to it over a second, as a person would
         face(page, target * i / 20)
         page.wait_for_timeout(50)
-    page.wait_for_function("window.fairwalk.resumes >= 1", timeout=10_000)
+    page.wait_for_function("() => window.fairwalk.resumes >= 1", timeout=10_000)
     assert http("GET", f"{base}/v1/rooms/{room}")[1]["common_resets"] == 1
     assert errors == [] and page.evaluate("window.fairwalk.errors") == []
     page.close()

@@ -57,3 +57,10 @@ def test_reconnects_replace_the_old_socket_and_a_failed_one_rejects() -> None:
         ["node", "reconnect.test.mjs"], cwd=WEB, capture_output=True, text=True, timeout=60
     )
     assert done.returncode == 0 and done.stdout.strip() == "ok", done.stderr
+
+
+def test_a_broken_server_cannot_poison_the_client() -> None:
+    done = subprocess.run(
+        ["node", "hostile.test.mjs"], cwd=WEB, capture_output=True, text=True, timeout=60
+    )
+    assert done.returncode == 0 and done.stdout.strip() == "ok", done.stderr

@@ -110,8 +110,11 @@ def test_rooms_are_listed_at_once_paged_and_filtered(tmp_path: Path) -> None:
         live = [r["id"] for r in http("GET", f"{base}/v1/rooms?state=live")[1]]
         assert live == ids[1:]
         assert [r["id"] for r in http("GET", f"{base}/v1/rooms?state=closed")[1]] == ids[:1]
+        newest = [r["id"] for r in http("GET", f"{base}/v1/rooms?order=newest&limit=2")[1]]
+        assert newest == ids[:0:-1]  # the dashboard's list: the newest, however many there were
         assert http("GET", f"{base}/v1/rooms?limit=0")[0] == 422
         assert http("GET", f"{base}/v1/rooms?state=gone")[0] == 422
+        assert http("GET", f"{base}/v1/rooms?order=random")[0] == 422
 
 
 def test_a_player_who_drops_mid_reset_holds_nobody(tmp_path: Path) -> None:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+import urllib.request
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -391,3 +392,21 @@ def test_a_heading_in_degrees_is_refused_by_name(srv: LiveServer) -> None:
         assert err["code"] == "invalid_message" and "radians" in err["message"]
 
     run(scenario, 20)
+
+
+def test_pages_carry_a_content_policy_and_nothing_can_frame_them(tmp_path: Path) -> None:
+    with live_server(tmp_path) as server:
+        base = server.http
+        for path in ("/", "/play", "/spaces/new"):
+            reply = urllib.request.urlopen(base + path, timeout=10)
+            policy = reply.headers["content-security-policy"]
+            assert "script-src 'self'" in policy and "frame-ancestors 'none'" in policy, path
+            assert reply.headers["x-frame-options"] == "DENY", path
+        for path in ("/v1/rooms", "/client/fairwalk.js", "/healthz"):
+            reply = urllib.request.urlopen(base + path, timeout=10)
+            assert reply.headers["x-content-type-options"] == "nosniff", path
+            assert "content-security-policy" not in reply.headers, path  # the API's own answers
+        assert http("GET", f"{base}/client/fairwalk.d.ts")[0] == 200
+        # The library's folder holds more than the library (npm's modules, the tests).
+        for path in ("package.json", "hostile.test.mjs", "node_modules"):
+            assert http("GET", f"{base}/client/{path}")[0] == 404, path

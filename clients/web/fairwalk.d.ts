@@ -3,8 +3,12 @@
 
 export const PROTOCOL: 1;
 
-/** JSON over fetch against the service; throws an Error with the problem's detail. */
-export function api<T = unknown>(method: string, path: string, body?: unknown): Promise<T>;
+/** Poses a second at most that FairWalkClient.pose sends (the rest it drops). */
+export const MAX_POSE_HZ: 120;
+
+/** JSON over fetch against the service; throws an Error with the problem's detail.
+ * ``key``: an API key (sent as Authorization: Bearer) where the service has keys. */
+export function api<T = unknown>(method: string, path: string, body?: unknown, key?: string): Promise<T>;
 
 export interface Pose2D { x: number; y: number; heading: number }
 export interface Avatar { position: [number, number, number]; orientation: [number, number, number, number] }
@@ -77,6 +81,8 @@ export interface Messages {
 }
 
 export class FairWalkClient {
+  /** ``key``: an API key for the seat request, where the service has keys. */
+  constructor(options?: { key?: string });
   seq: number;
   rtt: number;
   /** server_time - local time, from ping/pong. */
@@ -91,7 +97,8 @@ export class FairWalkClient {
   /** Connect with what the game's backend handed over: a seat or reconnect token. */
   connect(url: string, credentials: { seat_token: string } | { reconnect_token: string }): Promise<Welcome>;
   send(msg: { type: string; [field: string]: unknown }): void;
-  pose(physical: Pose2D, virtual: Pose2D, head?: Avatar, hands?: HandPose[]): void;
+  /** Sends a pose unless one went out less than 1 / MAX_POSE_HZ s ago; says whether it did. */
+  pose(physical: Pose2D, virtual: Pose2D, head?: Avatar, hands?: HandPose[]): boolean;
   event(name: string, data?: unknown, to?: string): void;
   setProps(props: Record<string, unknown>, expect?: number): void;
   /** The other players now, interpolated between world snapshots. */

@@ -5,14 +5,22 @@
 
 export const PROTOCOL = 1;
 
-export async function api(method, path, body) {
+// Poses beyond this rate are not sent (docs/protocol.md: up to 120 Hz; the service closes a
+// socket past 240 messages a second, which a 240 Hz display's animation frames reach).
+export const MAX_POSE_HZ = 120;
+
+// key: an API key (Authorization: Bearer) where the service has keys configured.
+export async function api(method, path, body, key = undefined) {
+  const headers = body === undefined ? {} : { "Content-Type": "application/json" };
+  if (key) headers.Authorization = `Bearer ${key}`;
   const res = await fetch(path, {
     method,
-    headers: body === undefined ? {} : { "Content-Type": "application/json" },
+    headers,
     body: body === undefined ? undefined : JSON.stringify(body),
   });
   const text = await res.text();
-  const data = text ? JSON.parse(text) : null;
+  let data = null;
+  try { data = text ? JSON.parse(text) : null; } catch { data = { detail: text }; }
   if (!res.ok) {
     const detail = data && data.detail ? (typeof data.detail === "string" ? data.detail : JSON.stringify(data.detail)) : res.statusText;
     throw new Error(detail);
@@ -20,8 +28,26 @@ export async function api(method, path, body) {
   return data;
 }
 
+const finite = (v) => typeof v === "number" && Number.isFinite(v);
+
+// The parts of a server message the client computes with, checked: a malformed one is
+// dropped (and logged) rather than poisoning the poses sent from then on.
+function usable(msg) {
+  if (msg === null || typeof msg !== "object" || typeof msg.type !== "string") return false;
+  if (msg.type === "gains") {
+    return finite(msg.curvature) && finite(msg.translation) && msg.translation > 0 &&
+      (msg.rotation === undefined || msg.rotation === null || (finite(msg.rotation) && msg.rotation > 0));
+  }
+  if (msg.type === "reset") return finite(msg.heading);
+  if (msg.type === "world") return Array.isArray(msg.players);
+  return true;
+}
+
 export class FairWalkClient {
-  constructor() {
+  // key: an API key for the seat request, where the service has keys configured.
+  constructor({ key = undefined } = {}) {
+    this.key = key;
+    this.lastPose = -Infinity;
     this.handlers = {};
     this.seq = 0;
     this.rtt = 0.1;
@@ -34,15 +60,21 @@ export class FairWalkClient {
 
   on(type, fn) { (this.handlers[type] ||= []).push(fn); return this; }
 
-  emit(msg) { for (const fn of this.handlers[msg.type] || []) fn(msg); }
+  // Each handler on its own: one that throws does not keep the message from the others.
+  emit(msg) {
+    for (const fn of this.handlers[msg.type] || []) {
+      try { fn(msg); } catch (err) { console.error(`FairWalk: a ${msg.type} handler threw`, err); }
+    }
+  }
 
   async join(roomId, name, spaceId) {
-    const seat = await api("POST", `/v1/rooms/${roomId}/seats`, { name, space_id: spaceId });
+    const room = encodeURIComponent(roomId);
+    const seat = await api("POST", `/v1/rooms/${room}/seats`, { name, space_id: spaceId }, this.key);
     // The seat names the socket of the process that holds the room (a cluster may send
     // the seat request elsewhere); the page's own origin when it does not.
     let href = seat.ws_url;
     if (!href) {
-      const url = new URL(`/v1/rooms/${roomId}/ws`, location.href);
+      const url = new URL(`/v1/rooms/${room}/ws`, location.href);
       url.protocol = location.protocol === "https:" ? "wss:" : "ws:";
       href = url.href;
     }
@@ -55,12 +87,16 @@ export class FairWalkClient {
       const ws = new WebSocket(url);
       let welcomed = false; // this connection's, not an earlier one's
       this.ws = ws;
+      this.pending = reject; // a close() before the welcome settles this promise too
       ws.onopen = () => ws.send(JSON.stringify({ type: "hello", protocol: PROTOCOL, ...credentials }));
       ws.onmessage = (ev) => {
-        const msg = JSON.parse(ev.data);
+        let msg;
+        try { msg = JSON.parse(ev.data); } catch { console.warn("FairWalk: a frame that is not JSON"); return; }
+        if (!usable(msg)) { console.warn("FairWalk: a malformed server message, dropped", msg); return; }
         if (msg.type === "welcome") {
-          welcomed = true;
-          this.welcome = msg; this.props = msg.props;
+          welcomed = true; this.pending = null;
+          this.welcome = msg;
+          this.props = msg.props && typeof msg.props === "object" ? msg.props : { version: 0, values: {} };
           this.world.add(msg.server_time, msg.world);
           resolve(msg);
         }
@@ -77,7 +113,7 @@ export class FairWalkClient {
       ws.onclose = (ev) => {
         clearInterval(this.pinger);
         this.emit({ type: "closed", code: ev.code });
-        if (!welcomed) reject(new Error(`closed ${ev.code}`));
+        if (!welcomed) { this.pending = null; reject(new Error(`closed ${ev.code}`)); }
       };
       this.pinger = setInterval(() => this.send({ type: "ping", t: performance.now() / 1000, rtt: this.rtt }), 1000);
     });
@@ -87,9 +123,14 @@ export class FairWalkClient {
 
   // head {position [x, y, z], orientation [x, y, z, w]} and hands are optional: they are
   // relayed to the other players for avatars, in the game's own 3D frame.
+  // Gives whether the pose went out: at most MAX_POSE_HZ a second do.
   pose(physical, virtual, head = undefined, hands = undefined) {
+    const now = performance.now();
+    if (now - this.lastPose < 1000 / MAX_POSE_HZ - 0.5) return false; // 0.5 ms: frame jitter
+    this.lastPose = now;
     this.seq += 1;
-    this.send({ type: "pose", seq: this.seq, t: performance.now() / 1000, physical, virtual, head, hands });
+    this.send({ type: "pose", seq: this.seq, t: now / 1000, physical, virtual, head, hands });
+    return true;
   }
 
   // A game event to one player (to = player_id) or to everyone else.
@@ -103,6 +144,7 @@ export class FairWalkClient {
 
   close() {
     clearInterval(this.pinger);
+    if (this.pending) { const reject = this.pending; this.pending = null; reject(new Error("closed before the welcome")); }
     if (this.ws) {
       this.ws.onmessage = this.ws.onclose = null; // nothing from the old socket after this
       this.ws.close();
@@ -117,9 +159,13 @@ export class WorldView {
   static DELAY = 0.1;
   constructor() { this.players = new Map(); } // player_id -> [[server_time, entry], ...]
 
+  // Entries without a player id or a finite virtual pose are left out.
   add(t, entries) {
+    if (!finite(t) || !Array.isArray(entries)) return;
     const seen = new Set();
     for (const e of entries) {
+      const v = e && e.virtual;
+      if (typeof e?.player_id !== "string" || !v || !finite(v.x) || !finite(v.y) || !finite(v.heading)) continue;
       seen.add(e.player_id);
       const track = this.players.get(e.player_id) || [];
       track.push([t, e]);

@@ -14,6 +14,7 @@ from starlette.middleware.trustedhost import TrustedHostMiddleware
 
 from server.shell import problems, routes_cluster, routes_pages, routes_rooms, routes_spaces
 from server.shell.deps import parse_keys
+from server.shell.headers import SecurityHeaders
 from server.shell.service import Service
 from server.shell.settings import Settings
 
@@ -58,6 +59,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             allow_methods=["*"],
             allow_headers=["*"],
         )
+    app.add_middleware(SecurityHeaders)  # outermost: every answer, errors included
     app.add_exception_handler(RequestValidationError, problems.invalid_request)
     app.add_exception_handler(StarletteHTTPException, problems.http_error)
     if not api_keys and not settings.insecure:

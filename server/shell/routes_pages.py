@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
-from fastapi import APIRouter, Depends, FastAPI
+from fastapi import APIRouter, Depends, FastAPI, HTTPException
 from fastapi.openapi.docs import get_redoc_html, get_swagger_ui_html
 from fastapi.responses import FileResponse, HTMLResponse, Response
 from fastapi.staticfiles import StaticFiles
@@ -20,6 +20,7 @@ from server.shell.service import Service
 STATIC = Path(__file__).parent.parent / "static"
 CLIENT_LIBRARY = Path(clients.__file__).parent / "web"
 router = APIRouter()
+CLIENT_FILES = {"fairwalk.js": "text/javascript", "fairwalk.d.ts": "application/typescript"}
 ServiceDep = Annotated[Service, Depends(service)]
 
 
@@ -96,7 +97,15 @@ async def play() -> FileResponse:
     return FileResponse(STATIC / "play.html")
 
 
+@router.get("/client/{name}", include_in_schema=False)
+async def client_library(name: str) -> FileResponse:
+    """The browser client library, which lives with the clients: its two files alone (an
+    editable checkout's folder also holds node_modules and the tests)."""
+    kind = CLIENT_FILES.get(name)
+    if kind is None:
+        raise HTTPException(404, f"no /client/{name}: the client library is fairwalk.js")
+    return FileResponse(CLIENT_LIBRARY / name, media_type=kind)
+
+
 def mount_static(app: FastAPI) -> None:
     app.mount("/static", StaticFiles(directory=STATIC), name="static")
-    # The browser client library lives with the clients; the service serves it.
-    app.mount("/client", StaticFiles(directory=CLIENT_LIBRARY), name="client")

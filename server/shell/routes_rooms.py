@@ -189,25 +189,30 @@ async def list_rooms(
     state: Literal["live", "closed", "interrupted"] | None = None,
     limit: Annotated[int, Query(ge=1, le=500)] = 100,
     offset: Annotated[int, Query(ge=0, le=10**9)] = 0,
+    order: Literal["oldest", "newest"] = "oldest",
     here: Annotated[bool, Query(include_in_schema=False)] = False,
 ) -> list[RoomSummary]:
-    """Rooms oldest first, ``limit`` from ``offset``, optionally in one ``state``; in a
-    cluster, every live process's rooms (each process's first ``offset + limit``, merged)."""
+    """Rooms oldest first (``order=newest``: newest first), ``limit`` from ``offset``,
+    optionally in one ``state``; in a cluster, every live process's rooms (each process's
+    first ``offset + limit``, merged)."""
+    newest = order == "newest"
     if svc.cluster is None or here:
-        return await _local_rooms(svc, state, limit, offset)
+        return await _local_rooms(svc, state, limit, offset, newest)
     wanted = offset + limit
-    rows = await _local_rooms(svc, state, wanted, 0)
-    query = {"state": state, "limit": wanted, "here": "true"}
+    rows = await _local_rooms(svc, state, wanted, 0, newest)
+    query = {"state": state, "limit": wanted, "order": order, "here": "true"}
     for part in await others_rooms(svc, request, query):
         rows += [RoomSummary.model_validate(r) for r in part]
-    rows.sort(key=lambda r: (r.created, r.id))
+    rows.sort(key=lambda r: (r.created, r.id), reverse=newest)
     return rows[offset : offset + limit]
 
 
 async def _local_rooms(
-    svc: Service, state: str | None, limit: int, offset: int
+    svc: Service, state: str | None, limit: int, offset: int, newest: bool
 ) -> list[RoomSummary]:
-    stored = await asyncio.to_thread(svc.store.rooms, state, limit, offset)
+    stored = await asyncio.to_thread(
+        lambda: svc.store.rooms(state, limit, offset, newest_first=newest)
+    )
     node = svc.cluster.node_id if svc.cluster is not None else None
     out = []
     for row in stored:

@@ -307,14 +307,20 @@ class Store:
         }
 
     def rooms(
-        self, state: str | None = None, limit: int = -1, offset: int = 0
+        self,
+        state: str | None = None,
+        limit: int = -1,
+        offset: int = 0,
+        *,
+        newest_first: bool = False,
     ) -> list[dict[str, Any]]:
-        """Rooms oldest first, ``limit`` of them (-1: all) from ``offset``."""
+        """Rooms oldest (or newest) first, ``limit`` of them (-1: all) from ``offset``."""
         where = "WHERE state = ?" if state is not None else ""
+        order = "created DESC, id DESC" if newest_first else "created, id"
         args = ((state,) if state is not None else ()) + (limit, offset)
         with self._read() as conn:
             rows = conn.execute(
-                f"SELECT * FROM rooms {where} ORDER BY created, id LIMIT ? OFFSET ?", args
+                f"SELECT * FROM rooms {where} ORDER BY {order} LIMIT ? OFFSET ?", args
             ).fetchall()
         return [_room_row(r) for r in rows]
 

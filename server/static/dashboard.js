@@ -2,22 +2,27 @@ import { COLOURS, boundsOf, drawAgent, drawCross, drawRoom, drawTrail, makeView 
 import { api } from "/client/fairwalk.js";
 
 const params = new URLSearchParams(location.search);
+// A read key in the page's address (?key=) where the service has API keys.
+const key = params.get("key") || undefined;
 const roomRows = document.getElementById("room-rows");
 const spaces = new Map(); // space id -> layout with skeleton (fetched once)
 const trails = new Map(); // player id -> recent physical positions
 let latest = null;
+// State for tests and tools, as /play mirrors its own on window.fairwalk.
+const state = (window.dashboard = { snapshots: 0 });
 
 async function refreshRooms() {
   try {
-    const rooms = await api("GET", "/v1/rooms");
-    roomRows.replaceChildren(...rooms.slice().reverse().map((r) => {
+    // The newest hundred: a long-running service keeps every room it ever had.
+    const rooms = await api("GET", "/v1/rooms?order=newest&limit=100", undefined, key);
+    roomRows.replaceChildren(...rooms.map((r) => {
       const tr = document.createElement("tr");
       tr.dataset.roomId = r.id;
       for (const v of [r.id, r.method, r.player_count, r.common_resets ?? "-", r.state]) {
         const td = document.createElement("td"); td.textContent = v; tr.append(td);
       }
       tr.children[3].className = "resets";
-      tr.onclick = () => { location.search = `?room=${r.id}`; };
+      tr.onclick = () => { location.search = new URLSearchParams({ room: r.id, ...(key ? { key } : {}) }).toString(); };
       return tr;
     }));
     document.getElementById("rooms-status").textContent = rooms.length ? "" : "No rooms yet: create one with POST /v1/rooms.";
@@ -27,7 +32,7 @@ async function refreshRooms() {
 }
 
 async function space(id) {
-  if (!spaces.has(id)) spaces.set(id, api("GET", `/v1/spaces/${id}`));
+  if (!spaces.has(id)) spaces.set(id, api("GET", `/v1/spaces/${encodeURIComponent(id)}`, undefined, key));
   return spaces.get(id);
 }
 
@@ -96,7 +101,13 @@ function drawTimeline(snap) {
 }
 
 function spectate(url) {
+  if (key) url.searchParams.set("key", key);
   const ws = new WebSocket(url);
+  // Refused (a missing or wrong key, a full room) or dropped: say so rather than go quiet.
+  ws.onclose = (ev) => {
+    const open = document.getElementById("reset-open");
+    if (!open.textContent) open.textContent = `(not watching: the stream closed, code ${ev.code})`;
+  };
   ws.onmessage = (ev) => {
     const msg = JSON.parse(ev.data);
     if (msg.type === "closed") { document.getElementById("reset-open").textContent = "(room closed)"; return; }
@@ -108,7 +119,7 @@ function spectate(url) {
       document.getElementById("reset-open").textContent = `(${msg.message})`;
       return;
     }
-    latest = msg;
+    latest = msg; state.snapshots += 1;
     document.getElementById("reset-count").textContent = msg.common_resets;
     document.getElementById("reset-open").textContent = msg.reset_open ? `(reset ${msg.reset_open} open)` : "";
   };
@@ -117,7 +128,7 @@ function spectate(url) {
 function watch(roomId) {
   document.getElementById("room-view").hidden = false;
   document.getElementById("room-id").textContent = roomId;
-  const url = new URL(`/v1/rooms/${roomId}/spectate`, location.href);
+  const url = new URL(`/v1/rooms/${encodeURIComponent(roomId)}/spectate`, location.href);
   url.protocol = location.protocol === "https:" ? "wss:" : "ws:";
   spectate(url);
   const frame = async () => {

@@ -75,15 +75,24 @@ function body() {
   return { name: document.getElementById("name").value, boundary, obstacles };
 }
 
+// A server key in the page's address (?key=) where the service has API keys.
+const key = new URLSearchParams(location.search).get("key") || undefined;
+
+// Every answer the server refuses (a 422 naming a malformed point, a 429, a 503) shows in
+// the error box, as the validation's own verdict does.
 document.getElementById("validate").onclick = async () => {
   statusBox.textContent = ""; errorBox.textContent = "";
   if (!readText()) return;
-  const res = await api("POST", "/v1/spaces/validate", body());
-  if (!res.valid) { errorBox.textContent = res.error; preview = null; }
-  else {
-    preview = res;
-    const cells = res.skeleton ? `${res.skeleton.positions.length} skeleton cells` : "too large to preview the skeleton";
-    statusBox.textContent = `Valid: ${res.area.toFixed(2)} m² walkable, ${cells}.`;
+  try {
+    const res = await api("POST", "/v1/spaces/validate", body(), key);
+    if (!res.valid) { errorBox.textContent = res.error; preview = null; }
+    else {
+      preview = res;
+      const cells = res.skeleton ? `${res.skeleton.positions.length} skeleton cells` : "too large to preview the skeleton";
+      statusBox.textContent = `Valid: ${res.area.toFixed(2)} m² walkable, ${cells}.`;
+    }
+  } catch (err) {
+    errorBox.textContent = err.message; preview = null;
   }
   draw();
 };
@@ -91,11 +100,11 @@ document.getElementById("validate").onclick = async () => {
 document.getElementById("save").onclick = async () => {
   statusBox.textContent = ""; errorBox.textContent = "";
   if (!readText()) return;
-  // Ask the server first, so a broken layout shows its message without a failed upload.
-  const check = await api("POST", "/v1/spaces/validate", body());
-  if (!check.valid) { errorBox.textContent = check.error; return; }
   try {
-    const saved = await api("POST", "/v1/spaces", body());
+    // Ask the server first, so a broken layout shows its message without a failed upload.
+    const check = await api("POST", "/v1/spaces/validate", body(), key);
+    if (!check.valid) { errorBox.textContent = check.error; return; }
+    const saved = await api("POST", "/v1/spaces", body(), key);
     statusBox.textContent = `Saved as ${saved.id} (${saved.area.toFixed(2)} m², table built in ${saved.table.build_ms} ms).`;
     statusBox.dataset.spaceId = saved.id;
   } catch (err) {

@@ -11,7 +11,9 @@ const state = (window.fairwalk = { phase: "idle", resets: 0, resumes: 0, player_
 const keys = new Set();
 const WALK = 1.0; // virtual m/s
 const TURN = Math.PI / 2; // rad/s
-const client = new FairWalkClient();
+// A key in the page's address (?key=) where the service has API keys: it seats the player.
+const key = params.get("key") || undefined;
+const client = new FairWalkClient({ key });
 let body = null, space = null, reset = null, gains = { curvature: 0, translation: 1 }, trail = [];
 let target = null;
 
@@ -36,7 +38,7 @@ client.on("closed", (m) => { $("status").textContent = `Disconnected (${m.code})
 async function spaceId() {
   if ($("space").value) return $("space").value;
   const w = Number($("width").value), d = Number($("depth").value);
-  const created = await api("POST", "/v1/spaces", { name: `${w} x ${d} m (browser)`, boundary: [[0, 0], [w, 0], [w, d], [0, d]] });
+  const created = await api("POST", "/v1/spaces", { name: `${w} x ${d} m (browser)`, boundary: [[0, 0], [w, 0], [w, d], [0, d]] }, key);
   return created.id;
 }
 
@@ -73,7 +75,14 @@ function drawArrow(heading) {
 }
 
 let last = performance.now();
+// The next frame is asked for whatever this one meets: an exception in one frame (a
+// message the page did not expect) must not stop the player's poses for good.
 function desktopLoop() {
+  try { desktopFrame(); } catch (err) { console.error("FairWalk /play: a frame failed", err); }
+  if (state.phase !== "closed") requestAnimationFrame(desktopLoop);
+}
+
+function desktopFrame() {
   const now = performance.now();
   const dt = Math.min((now - last) / 1000, 0.1);
   last = now;
@@ -105,7 +114,6 @@ function desktopLoop() {
   drawTrail(ctx, view, trail);
   drawAgent(ctx, view, body.px, body.py, body.ph);
   drawWorld();
-  if (state.phase !== "closed") requestAnimationFrame(desktopLoop);
 }
 
 // A walk segment (and its gains) starts when the player walks toward a target: in a room
@@ -157,7 +165,7 @@ $("enter-vr").onclick = async () => {
   const bounds = floor.boundsGeometry || [];
   let sid = null;
   if (bounds.length >= 3) {
-    const created = await api("POST", "/v1/spaces", { name: `${$("name").value} (WebXR)`, bounds_geometry: bounds.map((p) => ({ x: p.x, z: p.z })) });
+    const created = await api("POST", "/v1/spaces", { name: `${$("name").value} (WebXR)`, bounds_geometry: bounds.map((p) => ({ x: p.x, z: p.z })) }, key);
     sid = created.id;
   }
   await join(sid);
