@@ -44,6 +44,8 @@ class _Transport:
         self.write = transport.write
         self.is_closing = transport.is_closing
         self.get_write_buffer_size = transport.get_write_buffer_size
+        self.pause_reading = transport.pause_reading  # after each message the app takes
+        self.resume_reading = transport.resume_reading
 
     def close(self) -> None:
         self._transport.close()
