@@ -291,8 +291,11 @@ def test_a_pose_waits_while_the_socket_has_not_taken_the_last_ones() -> None:
         player.link = link  # type: ignore[assignment]
         player.deadline = time.monotonic() + 10
         player.next_tick = player.last = player.next_ping = time.monotonic()
-        player._tick()
-        player._tick()
+        # Each tick called by hand, its own next one cancelled: a timer left behind fires
+        # while asyncio.run shuts down, once a loaded machine has let its time come.
+        for _ in range(2):
+            player._tick()
+            player._stop_ticking()
         waited = (len(link.sent), bot.stats.poses_sent)
         link.backlog = 0
         player._tick()

@@ -12,8 +12,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pytest
 
-from clients.http import request
+from server.shell.service import Service
 from tests.live_server import live_server
 from tests.wsclient import (
     Player,
@@ -356,22 +357,26 @@ def test_stored_spaces_have_a_quota(tmp_path: Path) -> None:
         assert http("POST", f"{base}/v1/spaces", square)[0] == 201  # room made again
 
 
-def test_working_out_a_large_layouts_cost_does_not_hold_the_loop(tmp_path: Path) -> None:
-    # A 6,000-vertex star: within the vertex limit, seconds to cost, and refused as too costly.
-    radii = [30.0 if i % 2 else 29.5 for i in range(6000)]
-    star = [
-        [r * float(np.cos(2 * np.pi * i / 6000)), r * float(np.sin(2 * np.pi * i / 6000))]
-        for i, r in enumerate(radii)
-    ]
+def test_working_out_a_layouts_cost_does_not_hold_the_loop(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A 9,000-vertex outline took 4 s to cost (its core is a buffer of the whole floor),
+    all of it on the event loop, every room waiting. The cost is made slow here, without
+    holding the GIL, so that only where it runs decides whether the loop waits."""
+    costed = Service.check_cost
+
+    def slow_cost(self: Service, *args: Any) -> float:
+        time.sleep(1.5)
+        return costed(self, *args)
+
+    monkeypatch.setattr(Service, "check_cost", slow_cost)
+    square = {"boundary": [[0, 0], [3, 0], [3, 3], [0, 3]]}
     with live_server(tmp_path) as server:
         base = server.http
         answers: list[Any] = []
         for path in ("/v1/spaces/validate", "/v1/spaces"):
             costing = threading.Thread(
-                target=lambda p=path: answers.append(
-                    request("POST", base + p, {"boundary": star}, timeout=120)
-                ),
-                daemon=True,
+                target=lambda p=path: answers.append(http("POST", base + p, square)), daemon=True
             )
             costing.start()
             slowest = 0.0
@@ -381,10 +386,9 @@ def test_working_out_a_large_layouts_cost_does_not_hold_the_loop(tmp_path: Path)
                 slowest = max(slowest, time.monotonic() - t0)
                 time.sleep(0.05)
             costing.join()
-            assert slowest < 0.8, (path, slowest)  # it held the loop for the whole cost
-        (_, checked), (status, stored) = answers
-        assert checked["valid"] is False and "would cost" in checked["error"], checked
-        assert status == 422 and stored["code"] == "build_too_costly", stored
+            assert slowest < 0.75, (path, slowest)  # on the loop, it held it the 1.5 s
+        (_, checked), (status, _) = answers
+        assert checked["valid"] is True and status == 201, answers
 
 
 def test_uploads_at_once_cannot_pass_the_space_quota_together(tmp_path: Path) -> None:
