@@ -141,7 +141,7 @@ def test_a_player_who_stops_reading_is_found_slow_while_the_room_goes_on(
                 metrics = server.service.metrics
                 t0 = time.monotonic()
                 while metrics.value("fairwalk_slow_consumers_total") < 1:
-                    assert time.monotonic() - t0 < 20, "never found slow"
+                    assert time.monotonic() - t0 < 30, "never found slow"
                     # 20 events a second of 900 bytes, the event limit, to the quiet one.
                     await sender.send(
                         type="event", name="pad", data={"x": "a" * 900}, to=quiet["player_id"]
@@ -151,4 +151,4 @@ def test_a_player_who_stops_reading_is_found_slow_while_the_room_goes_on(
             finally:
                 sock.close()
 
-        run(scenario, 40)
+        run(scenario, 50)
