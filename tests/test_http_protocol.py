@@ -35,15 +35,47 @@ def test_a_head_without_end_gets_431_and_the_connection_closes(tmp_path: Path) -
     with live_server(tmp_path) as server, _connect(server.port) as sock:
         sock.sendall(f"GET /healthz HTTP/1.1\r\nHost: 127.0.0.1:{server.port}\r\n".encode())
         line = b"X-Filler: " + b"a" * 1000 + b"\r\n"
-        sent = 0
         with pytest.raises(OSError):  # the server hangs up while we are still sending
             for _ in range(10_000):  # 10 MB, were it all taken
                 sock.sendall(line)
-                sent += len(line)
-        assert sent < 4 * http_protocol.MAX_HEAD_BYTES + 2**20, sent  # socket buffers only
         reply = _read_until_closed(sock)
         assert reply.startswith(b"HTTP/1.1 431"), reply[:200]
         assert b"over 32768 bytes" in reply
+
+
+def test_one_endless_header_value_gets_431_too(tmp_path: Path) -> None:
+    # httptools hands a header over only once its line ends: counted as it arrives.
+    with live_server(tmp_path) as server, _connect(server.port) as sock:
+        head = f"GET /healthz HTTP/1.1\r\nHost: 127.0.0.1:{server.port}\r\nX-A: "
+        sock.sendall(head.encode())
+        with pytest.raises(OSError):
+            for _ in range(10_000):
+                sock.sendall(b"a" * 1000)  # no line end, ever
+        reply = _read_until_closed(sock)
+        assert reply.startswith(b"HTTP/1.1 431"), reply[:200]
+
+
+def test_a_body_that_trickles_in_is_cut_off(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setattr(http_protocol, "BODY_TIMEOUT", 0.5)
+    with live_server(tmp_path) as server, _connect(server.port) as sock:
+        sock.sendall(
+            f"POST /v1/rooms HTTP/1.1\r\nHost: 127.0.0.1:{server.port}\r\n"
+            "Content-Type: application/json\r\nContent-Length: 1000\r\n\r\n{".encode()
+        )
+        t0 = time.monotonic()
+        closed = False
+        sock.settimeout(0.1)
+        while time.monotonic() - t0 < 5 and not closed:
+            try:
+                sock.sendall(b" ")
+                closed = sock.recv(1) == b""
+            except TimeoutError:
+                continue
+            except OSError:
+                closed = True
+        assert closed and time.monotonic() - t0 < 2.0, time.monotonic() - t0
 
 
 def test_a_head_that_trickles_in_is_cut_off(

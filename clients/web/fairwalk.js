@@ -47,7 +47,7 @@ export class FairWalkClient {
   // key: an API key for the seat request, where the service has keys configured.
   constructor({ key = undefined } = {}) {
     this.key = key;
-    this.lastPose = -Infinity;
+    this.nextPose = -Infinity; // when the next pose may go (performance.now(), ms)
     this.handlers = {};
     this.seq = 0;
     this.rtt = 0.1;
@@ -123,11 +123,12 @@ export class FairWalkClient {
 
   // head {position [x, y, z], orientation [x, y, z, w]} and hands are optional: they are
   // relayed to the other players for avatars, in the game's own 3D frame.
-  // Gives whether the pose went out: at most MAX_POSE_HZ a second do.
+  // Gives whether the pose went out: at most MAX_POSE_HZ a second do, on average (a
+  // schedule, not a gap: a 144 Hz display's frames are 6.9 ms apart and still send 120).
   pose(physical, virtual, head = undefined, hands = undefined) {
-    const now = performance.now();
-    if (now - this.lastPose < 1000 / MAX_POSE_HZ - 0.5) return false; // 0.5 ms: frame jitter
-    this.lastPose = now;
+    const now = performance.now(), every = 1000 / MAX_POSE_HZ;
+    if (!this.ws || this.ws.readyState !== WebSocket.OPEN || now < this.nextPose) return false;
+    this.nextPose = Math.max(this.nextPose, now - every / 2) + every; // no burst after a pause
     this.seq += 1;
     this.send({ type: "pose", seq: this.seq, t: now / 1000, physical, virtual, head, hands });
     return true;

@@ -8,8 +8,9 @@ and the close after a session all waited on a peer that would never read. Two gu
 
 - a ping that arrives while the output is above its high-water mark gets no pong
   (RFC 6455, 5.5.3, lets a pong answer only the latest of several pings);
-- a graceful close that still has output to send gives up after ``ABORT_AFTER`` seconds
-  and drops the connection.
+- a transport closed while it still has output to send gives up after ``ABORT_AFTER``
+  seconds and drops the connection (when the service closes a socket, uvicorn first waits
+  its own ``close_timeout``, 10 s, for the peer's reply: 15 s in all).
 
 The app's own frames wait for the output to drain (uvicorn's ``send``), so only the
 protocol's pongs could grow it unbounded. But the kernel's own send buffer grows by itself
@@ -75,6 +76,9 @@ class GuardedWebSocketProtocol(WebSocketsSansIOProtocol):
         super().connection_lost(exc)
 
     def handle_ping(self) -> None:
-        pong = self.conn.data_to_send()
-        if self.writable.is_set():  # else the peer is not reading what it already has
-            self.transport.write(b"".join(pong))
+        # What the ping's bytes produced: its pong, and the reply to a close that came in
+        # the same read, which goes out whatever the backlog.
+        output = self.conn.data_to_send()
+        if self.writable.is_set() or self.conn.close_rcvd is not None:
+            self.transport.write(b"".join(output))
+        # else the peer is not reading what it already has: no pong (RFC 6455, 5.5.3)
