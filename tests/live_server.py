@@ -11,6 +11,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
+from rdw_core import libm
 from server.shell.runner import make_server
 from server.shell.settings import Settings
 
@@ -40,6 +41,12 @@ class LiveServer:
             runner.run(self.server.serve(sockets=[self.sock]))
 
     def start(self) -> None:
+        # `fairwalk serve` never compiles on its event loop (runner.serve: Python's math
+        # there); here the loop shares the test's process, so the geometry it runs (the
+        # reset fallback) is compiled first, off the loop. Else the first reset of a test
+        # that no earlier test warmed waited a second for numba, and the walk went on
+        # through the wall.
+        libm.compile_all()
         self.thread.start()
         deadline = time.monotonic() + 60  # a slow or busy machine: only a failure waits it out
         while not self.server.started:
