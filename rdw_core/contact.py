@@ -13,11 +13,18 @@ A reset becomes due at the first arc length where one of these happens:
 - or it is due at the start already.
 
 Together these are the moments OpenRDW's trigger rule switches on, so the result is exact
-up to floating point, with no sampling. A circle crosses a line or enters a circle at two
-points of which exactly one is an entry: for the offset line it is always the root
-``(-B - sqrt(D)) / 2A`` of the quadratic in the segment parameter, and for a corner circle
-the point on the clockwise side of the centre-to-corner line (taken in travel order), so no
-per-root direction test is needed.
+up to floating point, with no sampling, in the rooms the rule's corner test does not reach
+into: near an obtuse convex corner (an octagon's, a round room's) a path that starts inside
+one wall's band and passes into the next one's through the band's end, and a pose exactly
+on a vertex, escaped that model. There the rule itself has the last word
+(:func:`_held_to_the_rule`): a pose it says is due has length 0, and a path the kernel
+found no trigger on is walked with it, in steps of ``MARCH_STEP`` (to within a hundredth
+of a millimetre), so that an endless walk inside a room is one that is truly clear.
+
+A circle crosses a line or enters a circle at two points of which exactly one is an
+entry: for the offset line it is always the root ``(-B - sqrt(D)) / 2A`` of the quadratic
+in the segment parameter, and for a corner circle the point on the clockwise side of the
+centre-to-corner line (taken in travel order), so no per-root direction test is needed.
 
 Everything broadcasts: poses of shape ``P`` and curvatures of shape ``Q`` give lengths of
 shape ``broadcast(P, Q)``. With a :class:`~rdw_core.boundary.ClearanceStack` of ``G``
@@ -38,6 +45,7 @@ from rdw_core.params import FloatArray
 from rdw_core.tolerances import AT_START, TINY_CURVATURE
 
 _TWO_PI = 2.0 * np.pi
+MARCH_STEP = 0.05  # m: well under any buffer, so a step cannot pass over a band
 
 
 def contact_distance(
@@ -79,7 +87,8 @@ def contact_distance(
         inside = np.bool_(clearance.inside_one(float(x), float(y)))
     else:
         inside = clearance.inside(x, y)
-    return np.asarray(np.where(due.reshape(shape) | ~inside, 0.0, out.reshape(shape)))
+    lengths = np.where(due.reshape(shape) | ~inside, 0.0, out.reshape(shape))
+    return _held_to_the_rule(clearance, x, y, heading, k, lengths)
 
 
 def traced(
@@ -132,7 +141,96 @@ def contact_distance_reference(
             out = np.minimum(out, corner_out)
             due = due | corner_due
     inside = clearance.inside(x, y)
-    return np.asarray(np.where(due | ~inside, 0.0, out))
+    return _held_to_the_rule(clearance, x, y, heading, k, np.where(due | ~inside, 0.0, out))
+
+
+def _held_to_the_rule(
+    clearance: Clearance | ClearanceStack, x: Any, y: Any, heading: Any, k: Any, lengths: Any
+) -> FloatArray:
+    """``lengths`` with the reset rule's own answer where the kernel's model can miss it:
+    a pose within the buffer of a wall that the rule says is due gets 0, and an endless
+    path is walked with the rule (the first due step, refined by bisection), up to a full
+    circle or four times the room's diagonal. Elsewhere the kernel's answer stands, to the
+    bit. The wall distance is taken per position and the rule per pose, not per path: a
+    reset's query asks 21 curvatures of every pose."""
+    lengths = np.array(lengths, dtype=np.float64)
+    if lengths.ndim == 0:  # one path: as an array of one, given back as it came
+        x1, y1, h1, k1 = (
+            np.reshape(np.asarray(a, dtype=np.float64), (1,)) for a in (x, y, heading, k)
+        )
+        return np.asarray(_held_to_the_rule(clearance, x1, y1, h1, k1, lengths.reshape(1))[0])
+    x, y = np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64)
+    heading, k = np.asarray(heading, dtype=np.float64), np.asarray(k, dtype=np.float64)
+    full = lengths.shape
+    at_pose = np.broadcast_shapes(x.shape, y.shape, heading.shape)
+    parts: list[tuple[Clearance, tuple[int, ...]]]
+    if isinstance(clearance, ClearanceStack):
+        parts = [(m, (g,)) for g, m in enumerate(clearance.members)]
+    else:
+        parts = [(clearance, ())]
+    xs, ys = np.broadcast_arrays(x, y)
+    for m, at in parts:
+        near = m.wall_distance(xs[at], ys[at]) <= m.buffer * (1.0 + 1e-9)
+        if not near.any():
+            continue
+        px, py, ph = (np.broadcast_to(a, at_pose)[at] for a in (x, y, heading))
+        pose_near = np.broadcast_to(near, px.shape)
+        due = np.zeros(px.shape, dtype=bool)
+        due[pose_near] = m.reset_due(px[pose_near], py[pose_near], ph[pose_near])
+        part = lengths[at]
+        lengths[at] = np.where(np.broadcast_to(due, part.shape), 0.0, part)
+    endless = np.isinf(lengths)
+    if endless.any():
+        index = np.nonzero(endless)
+        xb, yb, hb, kb = (np.broadcast_to(a, full)[index] for a in (x, y, heading, k))
+        rooms = index[0] if isinstance(clearance, ClearanceStack) else np.zeros(len(xb), int)
+        for g, (m, _) in enumerate(parts):
+            mine = rooms == g
+            if mine.any():
+                found = _march(m, xb[mine], yb[mine], hb[mine], kb[mine])
+                lengths[tuple(ix[mine] for ix in index)] = found
+    return np.asarray(lengths)
+
+
+def _march(m: Clearance, x: FloatArray, y: FloatArray, h: FloatArray, k: FloatArray) -> FloatArray:
+    """Arc length to the first point where :meth:`Clearance.reset_due` holds, walking each
+    path ``(n,)`` in steps of :data:`MARCH_STEP`; ``inf`` where none does within a full
+    circle (or four diagonals of the room, for a straight or nearly straight path)."""
+    minx, miny, maxx, maxy = m.region.bounds
+    cap = 4.0 * math.hypot(maxx - minx, maxy - miny)
+    curved = np.abs(k) > TINY_CURVATURE
+    with np.errstate(divide="ignore"):
+        reach = np.where(curved, np.minimum(_TWO_PI / np.abs(k), cap), cap)
+    steps = MARCH_STEP * np.arange(1, math.ceil(float(reach.max()) / MARCH_STEP) + 1)
+    s = np.broadcast_to(steps, (len(x), len(steps)))
+    xs, ys, hs = _along(x[:, None], y[:, None], h[:, None], k[:, None], curved[:, None], s)
+    hit = np.asarray(m.reset_due(xs, ys, hs)) & (s <= reach[:, None])
+    first = np.argmax(hit, axis=1)
+    found = hit[np.arange(len(x)), first]
+    out = np.full(len(x), np.inf)
+    if found.any():
+        rows = np.flatnonzero(found)
+        hi = steps[first[rows]]
+        lo = hi - MARCH_STEP
+        for _ in range(12):  # 5 cm / 4096: about 12 micrometres
+            mid = (lo + hi) / 2
+            xs, ys, hs = _along(x[rows], y[rows], h[rows], k[rows], curved[rows], mid)
+            due = np.asarray(m.reset_due(xs, ys, hs))
+            hi, lo = np.where(due, mid, hi), np.where(due, lo, mid)
+        out[rows] = hi
+    return out
+
+
+def _along(
+    x: Any, y: Any, h: Any, k: Any, curved: Any, s: Any
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """The pose after arc length ``s`` on each path (broadcast), in the room's frame."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        kk = np.where(curved, k, 1.0)
+        h2 = np.asarray(h + k * s)
+        ax = np.where(curved, (libm.sin(h2) - libm.sin(h)) / kk, s * libm.cos(h))
+        ay = np.where(curved, -(libm.cos(h2) - libm.cos(h)) / kk, s * libm.sin(h))
+    return np.asarray(x + ax), np.asarray(y + ay), h2
 
 
 def _flat(a: Any, shape: tuple[int, ...], dtype: Any = np.float64) -> Any:

@@ -175,3 +175,64 @@ def test_a_single_pose_is_tested_inside_as_an_array_of_them_is(
         np.testing.assert_array_equal(one, many[0] if many.ndim > 1 else many, strict=False)
     outside = contact_distance(cl, -50.0, -50.0, 0.0, P.curvatures)
     assert (outside == 0).all()
+
+
+def _octagon() -> PhysicalSpace:
+    a = np.linspace(0, 2 * np.pi, 8, endpoint=False) + np.pi / 8
+    return PhysicalSpace(np.c_[2 + 2.2 * np.cos(a), 2 + 2.2 * np.sin(a)])
+
+
+def test_in_an_octagons_bands_no_decision_is_due_at_once_or_endless() -> None:
+    """Near an obtuse corner the kernel's model missed the rule (a path from one wall's
+    band into the next one's; OpenRDW's corner test), and walks of ``inf`` won the argmax:
+    the controller and the fallback sent headings due where the player stood."""
+    from rdw_core.controller import MultiUserController, UserState
+    from rdw_core.skeleton import SkeletonTable
+    from server.room.resets import safe_heading
+
+    space = _octagon()
+    clearance = space.clearance(P.buffer)
+    table = SkeletonTable.build(space, P)
+    controller = MultiUserController(P)
+    rng = np.random.default_rng(0)
+    checked = 0
+    while checked < 60:
+        x, y = rng.uniform(-0.2, 4.2, size=2)
+        near = clearance.wall_distance(np.array([x]), np.array([y]))[0] <= P.buffer
+        if not (clearance.inside_one(x, y) and near):
+            continue
+        checked += 1
+        user = UserState(user_id="a", table=table, x=x, y=y, heading=0.0)
+        (d,) = controller.on_common_reset([user])
+        assert np.isfinite(d.walk_time), (x, y)
+        assert d.reset_heading is not None
+        if d.walk_time > 0:  # somewhere to walk: the heading sent is not due where they stand
+            assert not clearance.reset_due_one(x, y, d.reset_heading), (x, y, d)
+        assert not clearance.reset_due_one(x, y, safe_heading(table, P.buffer, x, y)), (x, y)
+
+
+def test_on_a_corner_the_way_out_is_due_at_once() -> None:
+    room = square(4.0)
+    clearance = room.clearance(P.buffer)
+    headings = np.linspace(-np.pi, np.pi, 72, endpoint=False)
+    for x, y in [(0.0, 0.0), (4.0, 0.0), (4.0, 4.0), (0.0, 4.0)]:
+        for trace in (contact_distance, contact_distance_reference):
+            got = trace(clearance, x, y, headings, np.zeros_like(headings))
+            due = clearance.reset_due(np.full(72, x), np.full(72, y), headings)
+            np.testing.assert_array_equal(got == 0.0, due)  # the rule's own answer
+            assert np.isfinite(got).all()
+
+
+def test_the_rules_walk_agrees_with_the_kernel_and_leaves_a_clear_circle_endless() -> None:
+    from rdw_core.contact import _march
+
+    room = PhysicalSpace.rectangle(6.0, 5.0)
+    clearance = room.clearance(P.buffer)
+    rng = np.random.default_rng(1)
+    x, y = rng.uniform(1.0, 5.0, 40), rng.uniform(1.0, 4.0, 40)
+    h, k = rng.uniform(-np.pi, np.pi, 40), rng.choice(P.curvatures, 40)
+    exact = contact_distance(clearance, x, y, h, k)
+    np.testing.assert_allclose(_march(clearance, x, y, h, k), exact, atol=1e-4)
+    big = PhysicalSpace.rectangle(40.0, 40.0).clearance(P.buffer)
+    k_max = 1.0 / P.min_radius
+    assert np.isinf(contact_distance(big, 20.0, 20.0, 0.0, k_max))  # a 7.5 m circle fits
