@@ -81,8 +81,10 @@ def test_a_ping_flood_that_is_never_read_is_bounded_and_dropped(
             time.sleep(1.0)
             (protocol,) = _ws_protocols(server)
             backlog = _on_loop(protocol, protocol.transport.get_write_buffer_size)
-            # Unguarded, every ping's pong waits in the buffer: megabytes within a second.
-            assert backlog <= 256 * 1024, backlog
+            # Unguarded, every ping's pong waits in the buffer: 12 MB within a second here.
+            # Guarded, the high-water mark and the pongs of the reads before the transport
+            # said so (275 KB once, in a loaded run).
+            assert backlog <= 1024 * 1024, backlog
             flood.join(timeout=5)
             # Still connected, still not reading: dropped after the keepalive's timeout
             # (0.5 + 1.0 s) and the abort (0.5 s), rather than held open for ever.
