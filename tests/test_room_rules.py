@@ -4,6 +4,7 @@ decisions after the fallback, plausibility of poses, rooms that are still being 
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 
@@ -65,6 +66,25 @@ def test_late_gains_count_only_for_the_heading_the_player_was_sent() -> None:
         pending = h.room.players["a"].segment.pending
         assert pending is not None
         assert (pending.curvature == 0.1) is applied, offset
+
+
+def test_a_decided_heading_due_where_the_player_stands_is_turned_and_neutral() -> None:
+    h = Harness()
+    h.join("a", small_table())
+    h.decide = False  # the decision is the test's own
+    walk_into_wall(h)  # due a little ahead of the player: one more step, into the band
+    vx = h.room.players["a"].motion.virt[0]
+    h.now += 0.2
+    h.pose("a", (2.75, 1.5, 0.0), (vx, 0.0, 0.0))
+    x, y, facing = h.room.players["a"].motion.phys
+    into_the_wall = replace(_late(facing), curvature=0.1, translation_gain=1.2)
+    h.run(h.room.apply_reset_decisions(1, [into_the_wall], h.now))
+    sent = h.last("a", "reset")["heading"]
+    clearance = small_table().space.clearance(P.buffer)
+    assert clearance.reset_due_one(x, y, facing)  # as the decision had it
+    assert not clearance.reset_due_one(x, y, sent)
+    pending = h.room.players["a"].segment.pending
+    assert pending is not None and (pending.curvature, pending.translation_gain) == (0.0, 1.0)
 
 
 def test_the_fallback_heading_is_the_longest_straight_walk() -> None:

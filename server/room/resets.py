@@ -79,9 +79,10 @@ def apply_decisions(
         player = room.players.get(d.user_id)
         if player is None:
             continue
+        x, y, h = player.motion.phys
+        d = _not_due(room, player, d)
         player.segment.pending = d
         player.segment.destination = d.destination
-        x, y, h = player.motion.phys
         reset.messages[d.user_id] = Reset(
             reset_id=reset_id,
             heading=d.reset_heading if d.reset_heading is not None else h,
@@ -95,6 +96,21 @@ def apply_decisions(
     effects += [Send((pid,), m) for pid, m in reset.messages.items()]
     effects.append(Log("reset", reset.cause, {"reset_id": reset_id}))
     return effects + maybe_resume(room, now)
+
+
+def _not_due(room: RoomState, player: Player, d: Decision) -> Decision:
+    """``d``, unless its heading is due where the player stands: that heading would start
+    the next reset at the first step (where every way is due but one the rule lets pass, a
+    round room's wall). The nearest heading that is not due goes out instead, with neutral
+    gains, which were planned for the other heading; as the simulator does."""
+    if d.reset_heading is None:
+        return d
+    x, y, _ = player.motion.phys
+    clearance = player.table.space.clearance(room.params.buffer)
+    if not clearance.reset_due_one(x, y, d.reset_heading):
+        return d
+    heading = clearance.heading_not_due(x, y, d.reset_heading)
+    return replace(d, reset_heading=heading, curvature=0.0, translation_gain=1.0, destination=None)
 
 
 def fall_back(room: RoomState, reset_id: int, now: float) -> list[Effect]:
