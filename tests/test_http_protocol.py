@@ -31,6 +31,23 @@ def _read_until_closed(sock: socket.socket, limit: float = 5.0) -> bytes:
     return got
 
 
+def _trickled_until_closed(sock: socket.socket, byte: bytes, limit: float = 5.0) -> float:
+    """Send ``byte`` about every tenth of a second until the server hangs up; the seconds
+    that took (``inf`` if it had not within ``limit``)."""
+    t0 = time.monotonic()
+    sock.settimeout(0.1)
+    while time.monotonic() - t0 < limit:
+        try:
+            sock.sendall(byte)
+            if sock.recv(1) == b"":
+                return time.monotonic() - t0
+        except TimeoutError:
+            continue
+        except OSError:
+            return time.monotonic() - t0
+    return float("inf")
+
+
 def test_a_head_without_end_gets_431_and_the_connection_closes(tmp_path: Path) -> None:
     with live_server(tmp_path) as server, _connect(server.port) as sock:
         sock.sendall(f"GET /healthz HTTP/1.1\r\nHost: 127.0.0.1:{server.port}\r\n".encode())
@@ -64,18 +81,7 @@ def test_a_body_that_trickles_in_is_cut_off(
             f"POST /v1/rooms HTTP/1.1\r\nHost: 127.0.0.1:{server.port}\r\n"
             "Content-Type: application/json\r\nContent-Length: 1000\r\n\r\n{".encode()
         )
-        t0 = time.monotonic()
-        closed = False
-        sock.settimeout(0.1)
-        while time.monotonic() - t0 < 5 and not closed:
-            try:
-                sock.sendall(b" ")
-                closed = sock.recv(1) == b""
-            except TimeoutError:
-                continue
-            except OSError:
-                closed = True
-        assert closed and time.monotonic() - t0 < 2.0, time.monotonic() - t0
+        assert _trickled_until_closed(sock, b" ") < 2.0
 
 
 def test_a_head_that_trickles_in_is_cut_off(
@@ -83,19 +89,8 @@ def test_a_head_that_trickles_in_is_cut_off(
 ) -> None:
     monkeypatch.setattr(http_protocol, "HEAD_TIMEOUT", 0.5)
     with live_server(tmp_path) as server, _connect(server.port) as sock:
-        t0 = time.monotonic()
         sock.sendall(b"GET /healthz HTTP/1.1\r\n")
-        closed = False
-        sock.settimeout(0.1)
-        while time.monotonic() - t0 < 5 and not closed:
-            try:
-                sock.sendall(b"X")  # one byte a tenth of a second
-                closed = sock.recv(1) == b""
-            except TimeoutError:
-                continue
-            except OSError:
-                closed = True
-        assert closed and time.monotonic() - t0 < 2.0, time.monotonic() - t0
+        assert _trickled_until_closed(sock, b"X") < 2.0
 
 
 def test_pipelined_and_keep_alive_requests_are_served(

@@ -3,15 +3,7 @@
 // still joins; close() before the welcome rejects; poses are capped at MAX_POSE_HZ.
 import assert from "node:assert/strict";
 
-const sockets = [];
-class FakeSocket {
-  static OPEN = 1;
-  constructor(url) { this.url = url; this.readyState = 1; this.sent = []; sockets.push(this); queueMicrotask(() => this.onopen && this.onopen()); }
-  send(text) { this.sent.push(JSON.parse(text)); }
-  close() { this.readyState = 3; }
-  receive(msg) { this.onmessage && this.onmessage({ data: typeof msg === "string" ? msg : JSON.stringify(msg) }); }
-}
-globalThis.WebSocket = FakeSocket;
+import { sockets } from "./fake_socket.mjs";
 globalThis.setInterval = () => ({});
 globalThis.clearInterval = () => {};
 console.warn = () => {}; // the drops are logged; quiet here

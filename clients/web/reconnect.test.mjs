@@ -2,15 +2,7 @@
 // failed second connect rejects, and the first socket's timer and handlers are gone.
 import assert from "node:assert/strict";
 
-const sockets = [];
-class FakeSocket {
-  static OPEN = 1;
-  constructor(url) { this.url = url; this.readyState = 1; this.sent = []; sockets.push(this); queueMicrotask(() => this.onopen && this.onopen()); }
-  send(text) { this.sent.push(JSON.parse(text)); }
-  close() { this.readyState = 3; }
-  receive(msg) { this.onmessage && this.onmessage({ data: JSON.stringify(msg) }); }
-}
-globalThis.WebSocket = FakeSocket;
+import { sockets } from "./fake_socket.mjs";
 const timers = new Set();
 globalThis.setInterval = (fn) => { const id = { fn }; timers.add(id); return id; };
 globalThis.clearInterval = (id) => timers.delete(id);

@@ -17,7 +17,7 @@ from rdw_sim.walker import random_turn_target
 from server.errors import ErrorCode, ProtocolError
 from server.room import resets, views
 from server.room.effects import DecideSegment, DecideTurn, Effect, Log, Send
-from server.room.plausibility import Verdict, judge
+from server.room.plausibility import Verdict, judge, planar_distance
 from server.room.protocol import Pose
 from server.room.state import Phase, Player, RoomState
 
@@ -57,7 +57,7 @@ def on_pose(room: RoomState, player: Player, pose: Pose, now: float) -> list[Eff
         # virtual pose kept where it was is also what the next pose is judged against, so
         # that pose cannot carry the jump either.
         verdict = Verdict.JUMP
-        if _dist(virt, m.reported_virt) > LUNGE_M * room.params.gain_t_max:
+        if planar_distance(virt, m.reported_virt) > LUNGE_M * room.params.gain_t_max:
             virt = m.virt
     jump = verdict is Verdict.JUMP
     dt = now - m.last_time if m.has_pose else 0.0
@@ -91,10 +91,6 @@ def on_pose(room: RoomState, player: Player, pose: Pose, now: float) -> list[Eff
     elif player.phase is Phase.IDLE and player.turn_asked != player.turn:
         effects += _plan_turn(room, player)
     return effects
-
-
-def _dist(a: tuple[float, float, float], b: tuple[float, float, float]) -> float:
-    return math.hypot(a[0] - b[0], a[1] - b[1])
 
 
 def _plan_turn(room: RoomState, player: Player) -> list[Effect]:

@@ -50,7 +50,7 @@ def judge(
     m.refilled = now
     m.walk_allowance = min(walk * CARRY, m.walk_allowance) + walk * elapsed
     m.turn_allowance = min(turn * CARRY, m.turn_allowance) + turn * elapsed
-    step = max(_dist(phys, m.phys), _dist(virt, m.reported_virt) / gain)
+    step = max(planar_distance(phys, m.phys), planar_distance(virt, m.reported_virt) / gain)
     spin = abs(math.remainder(phys[2] - m.phys[2], 2 * math.pi))
     if step <= m.walk_allowance + NOISE_M and spin <= m.turn_allowance + NOISE_RAD:
         m.walk_allowance -= step
@@ -60,7 +60,9 @@ def judge(
     told = m.refused_since is not None
     last = m.refused_last
     consistent = (
-        told and last is not None and _dist(phys, last[0]) <= walk * (now - last[1]) + TRACK_SLACK_M
+        told
+        and last is not None
+        and planar_distance(phys, last[0]) <= walk * (now - last[1]) + TRACK_SLACK_M
     )
     m.refused_last = (phys, now)
     if not consistent:
@@ -80,5 +82,6 @@ def judge(
     return Verdict.JUMP, None
 
 
-def _dist(a: Pose3, b: Pose3) -> float:
+def planar_distance(a: Pose3, b: Pose3) -> float:
+    """Metres between two poses' positions (their headings aside)."""
     return math.hypot(a[0] - b[0], a[1] - b[1])

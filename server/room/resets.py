@@ -13,6 +13,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from rdw_core.boundary import Clearance
 from rdw_core.contact import contact_distance_reference
 from rdw_core.controller import Decision
 from rdw_core.skeleton import SkeletonTable
@@ -80,7 +81,7 @@ def apply_decisions(
         if player is None:
             continue
         x, y, h = player.motion.phys
-        d = _not_due(room, player, d)
+        d = _not_due(player.table.space.clearance(room.params.buffer), x, y, d)
         player.segment.pending = d
         player.segment.destination = d.destination
         reset.messages[d.user_id] = Reset(
@@ -98,15 +99,13 @@ def apply_decisions(
     return effects + maybe_resume(room, now)
 
 
-def _not_due(room: RoomState, player: Player, d: Decision) -> Decision:
+def _not_due(clearance: Clearance, x: float, y: float, d: Decision) -> Decision:
     """``d``, unless its heading is due where the player stands: that heading would start
     the next reset at the first step (where every way is due but one the rule lets pass, a
     round room's wall). The nearest heading that is not due goes out instead, with neutral
     gains, which were planned for the other heading; as the simulator does."""
     if d.reset_heading is None:
         return d
-    x, y, _ = player.motion.phys
-    clearance = player.table.space.clearance(room.params.buffer)
     if not clearance.reset_due_one(x, y, d.reset_heading):
         return d
     heading = clearance.heading_not_due(x, y, d.reset_heading)
